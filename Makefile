@@ -1,0 +1,45 @@
+# One-command set-up, demo, tests and benchmarks. Every target does its own set-up and
+# is safe to run again; see README.md.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+PYTHON ?= python3.11
+VENV := .venv
+STAMP_VENV := $(VENV)/.stamp-requirements
+STAMP_WS := ros_ws/install/.stamp-build
+ENV := . tools/env.sh &&
+NODE_PKGS := biped_sim_node controller_node gait_manager_node
+WS_SOURCES := $(shell find ros_ws/src $(NODE_PKGS) -type f \
+	\( -name '*.py' -o -name '*.msg' -o -name '*.srv' -o -name '*.xml' -o -name '*.txt' \
+	   -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*' 2>/dev/null)
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP_VENV) $(STAMP_WS)
+
+$(STAMP_VENV): requirements.txt tools/fix_ros_cmake_paths.py ros_ws/src/biped_core/setup.py
+	@command -v $(PYTHON) >/dev/null || { echo "make: $(PYTHON) is required (the ROS wheels are cp311)"; exit 1; }
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	_ROS_WHEELS_BOOTSTRAP_COMPLETE=1 $(VENV)/bin/python tools/fix_ros_cmake_paths.py
+	_ROS_WHEELS_BOOTSTRAP_COMPLETE=1 $(VENV)/bin/python -m pip install --quiet --no-deps \
+		--no-build-isolation --disable-pip-version-check -e ros_ws/src/biped_core
+	@touch $@
+
+$(STAMP_WS): $(STAMP_VENV) $(WS_SOURCES)
+	$(ENV) cd ros_ws && colcon --log-base log build --symlink-install \
+		--base-paths src $(addprefix ../,$(NODE_PKGS)) \
+		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(VENV)/bin/python -DBUILD_TESTING=OFF \
+		--event-handlers console_cohesion- summary+
+	@touch $@
+
+demo: setup
+	$(ENV) biped demo
+
+test: setup
+	$(ENV) python -m pytest -q tests
+
+bench: setup
+	$(ENV) biped bench
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -1,0 +1,1 @@
+"""biped_sim_node."""

@@ -1,0 +1,5 @@
+import sys
+
+
+def main() -> None:
+    sys.exit("controller_node: not implemented yet")

@@ -1,0 +1,1 @@
+"""gait_manager_node."""

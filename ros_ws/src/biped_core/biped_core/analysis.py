@@ -1,0 +1,175 @@
+"""Analyses behind the ``biped`` commands; each returns plain data (JSON-ready dicts).
+
+The commands are thin wrappers; tests and the reproduction script call these directly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .errors import InputError
+from .gait_design import nominal_step
+from .gains import closed_loop_eigenvalues, dlqr_gains
+from .hybrid import Simulator, StepSettings, settings_from_params
+from .library import GaitLibrary, eigen_pairs
+from .model import NQ, NU, NX
+from .params import Params
+from .poincare import jacobians, poincare_map, strict_settings
+from .supervisor import GaitSupervisor, WalkResult, walk
+
+
+def jsonable(value):
+    """numpy and NaN -> plain JSON values (NaN and inf become null)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def gait_list(lib: GaitLibrary) -> dict:
+    return {"gaits": [{"name": g.name, "step_length": g.step_length, "speed": g.speed,
+                       "step_duration": g.step_duration, "source": g.source}
+                      for g in lib.gaits.values()]}
+
+
+def gait_check(params: Params, lib: GaitLibrary, name: str, workers: int | None = None) -> dict:
+    """The checks of MODEL.md for one gait, recomputed from the library's x* (and the
+    published x^- when there is one)."""
+    gait = lib.gait(name)
+    sim = Simulator.from_params(params)
+    strict = strict_settings(settings_from_params(params, gait.step_duration))
+    chk = nominal_step(sim, gait.x_star, strict)
+    out = {"gait": name, "source": gait.source}
+    x_pub = gait.published.get("x_minus")
+    if x_pub is not None:
+        x_pub = np.asarray(x_pub, dtype=float)
+        out["z_sw_published"] = float(sim.model.swing_foot(x_pub[:NQ])[2])
+        out["x_sw_published"] = float(sim.model.swing_foot(x_pub[:NQ])[0])
+        out["residual_published"] = float(np.linalg.norm(
+            poincare_map(sim, x_pub, x_pub, np.zeros(NU), strict) - x_pub))
+    else:
+        out["z_sw_published"] = None
+        out["residual_published"] = None
+    out["residual_fixed_point"] = float(np.linalg.norm(
+        poincare_map(sim, gait.x_star, gait.x_star, np.zeros(NU), strict) - gait.x_star))
+    lin = jacobians(params, gait.x_star, workers=workers)
+    st = chk.step
+    out.update({
+        "step_length": chk.step_length, "step_width": chk.step_width,
+        "step_duration": st.duration, "speed": chk.step_length / st.duration,
+        "eigenvalues_open_loop": eigen_pairs(lin.eigenvalues, 3),
+        "impact_impulse": chk.impact.impulse.tolist(),
+        "kinetic_energy_ratio": chk.impact.kinetic_energy_ratio,
+        "liftoff_velocity": chk.impact.liftoff_velocity,
+        "min_normal_force": st.min_normal_force, "max_friction_ratio": st.max_friction_ratio,
+        "peak_torque": st.peak_torque, "swing_clearance": st.swing_clearance,
+        "min_interior_swing_height": st.min_interior_swing_height,
+        "mu": params.limits.mu,
+    })
+    return out
+
+
+def gains_report(params: Params, lib: GaitLibrary, name: str, workers: int | None = None) -> dict:
+    """K1..K4 recomputed at the gait's fixed point, and the closed-loop eigenvalues of
+    A - F K_m for each (and for no feedback): the analogue of Table 2."""
+    gait = lib.gait(name)
+    lin = jacobians(params, gait.x_star, workers=workers)
+    gains = dlqr_gains(lin, params.feedback)
+    eig = {n: eigen_pairs(closed_loop_eigenvalues(lin, K), 3) for n, K in gains.items()}
+    eig["none"] = eigen_pairs(closed_loop_eigenvalues(lin, None), 3)
+    radius = {n: float(np.max(np.abs(closed_loop_eigenvalues(lin, K)))) for n, K in gains.items()}
+    radius["none"] = float(np.max(np.abs(lin.eigenvalues)))
+    return {"gait": name, "gains": {n: K.tolist() for n, K in gains.items()},
+            "weights": [{"name": w.name, "Q": w.Q, "R": w.R} for w in params.feedback.dlqr],
+            "eigenvalues": eig, "spectral_radius": radius,
+            "open_loop_eigenvalues_all": eigen_pairs(lin.eigenvalues)}
+
+
+def perturbed_state(x_star: np.ndarray, velocity: float, perturb_all: bool = False) -> np.ndarray:
+    """x* with ``velocity`` [rad/s] added to dq3..dq8 (or to every dq with perturb_all)."""
+    if not math.isfinite(velocity):
+        raise InputError("the perturbation must be a finite number")
+    x0 = np.array(x_star, dtype=float)
+    x0[NQ + (0 if perturb_all else 2):NX] += velocity
+    return x0
+
+
+def walk_summary(result: WalkResult, x_star_of, convergence_tol: float, first: int = 5) -> dict:
+    """Per-step errors, gains, torques and margins of a walk, as in the paper's experiments."""
+    errs = result.errors(x_star_of)
+    conv = next((i + 1 for i, e in enumerate(errs) if e < convergence_tol), None)
+    steps = result.steps
+    head = steps[:first]
+    per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
+    return {
+        "steps_walked": len(steps),
+        "steps_to_converge": conv,
+        "error_per_step": errs,
+        "gain_index_per_step": [p.gain_index for p in result.plans],
+        "beta_norm_per_step": [float(np.linalg.norm(p.amplitude)) if p.mode == "event" else 0.0
+                               for p in result.plans],
+        "mode_per_step": [p.mode for p in result.plans],
+        "gait_per_step": [p.gait for p in result.plans],
+        "peak_torque_per_step": [s.peak_torque for s in steps],
+        f"peak_torque_first{first}": float(np.max(per_joint)),
+        f"peak_torque_per_joint_first{first}": per_joint.tolist(),
+        "min_normal_force": min((s.min_normal_force for s in steps), default=float("nan")),
+        "max_friction_ratio": max((s.max_friction_ratio for s in steps), default=float("nan")),
+        "fell": result.fell,
+    }
+
+
+def perturbation_experiment(params: Params, lib: GaitLibrary, name: str, velocity: float,
+                            policy: str, steps: int, perturb_all: bool = False,
+                            mode: str = "continuous", record_dt: float | None = None,
+                            tol: float = 1e-9, x0: np.ndarray | None = None
+                            ) -> tuple[dict, WalkResult]:
+    """Section 4: start at x* + perturbation (or at x0), walk ``steps`` steps under a policy."""
+    gait = lib.gait(name)
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, gait.step_duration, mode=mode, rtol=tol, atol=tol,
+                                    record_dt=record_dt)
+    sup = GaitSupervisor(lib, name, policy, params.feedback.algorithm_epsilon,
+                         params.feedback.convergence_tol)
+    x0 = perturbed_state(gait.x_star, velocity, perturb_all) if x0 is None else x0
+    result = walk(sim, sup, x0, steps, settings)
+    summary = walk_summary(result, lambda g: lib.gait(g).x_star, params.feedback.convergence_tol)
+    summary.update({"gait": name, "policy": policy, "perturb_velocity": velocity,
+                    "perturb_all": perturb_all, "mode": mode,
+                    "initial_error": float(np.linalg.norm(x0 - gait.x_star))})
+    return summary, result
+
+
+def sampled_vs_continuous(params: Params, lib: GaitLibrary, name: str) -> dict:
+    """One nominal step in both modes: the largest differences along the step."""
+    gait = lib.gait(name)
+    sim = Simulator.from_params(params)
+    base = settings_from_params(params, gait.step_duration)
+    dt = 1.0 / params.control.control_rate
+    cont = nominal_step(sim, gait.x_star, base, record_dt=dt).step
+    samp = nominal_step(sim, gait.x_star, replace(base, mode="sampled")).step
+    grid = np.round(cont.t / dt)
+    on_tick = np.isclose(cont.t / dt, grid, rtol=0, atol=1e-9)
+    ticks = {int(k): i for i, k in zip(np.nonzero(on_tick)[0], grid[on_tick])}
+    dq_pos, dq_vel = 0.0, 0.0
+    for j, t in enumerate(samp.t[:-1]):
+        i = ticks.get(int(round(t / dt)))
+        if i is not None:
+            d = np.abs(samp.x[j] - cont.x[i])
+            dq_pos, dq_vel = max(dq_pos, float(d[:NQ].max())), max(dq_vel, float(d[NQ:].max()))
+    return {"gait": name, "control_rate": params.control.control_rate,
+            "max_position_difference": dq_pos, "max_velocity_difference": dq_vel,
+            "final_state_difference": float(np.linalg.norm(samp.x_minus - cont.x_minus)),
+            "duration_difference": abs(samp.duration - cont.duration)}

@@ -1,0 +1,133 @@
+"""Benchmarks printed by ``biped bench`` (``make bench``) as one JSON object.
+
+Each number is measured on this machine when the command runs; nothing is cached.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from typing import Callable
+
+import numpy as np
+
+from .control import event_output
+from .hybrid import Simulator, StepSettings, settings_from_params
+from .library import GaitLibrary
+from .model import NU
+from .params import Params
+
+
+def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[float]]:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times
+
+
+def bench_step(params: Params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -> dict:
+    """step_ms: median wall time of one closed-loop step (continuous, tolerance 1e-9), over
+    ``steps`` consecutive steps of the gait walked from a small perturbation; rhs_us: median
+    cost of one closed-loop right-hand side; rhs_evals_per_step."""
+    from .supervisor import GaitSupervisor, walk
+    g = lib.gait(gait)
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, g.step_duration, rtol=1e-9, atol=1e-9)
+    x0 = g.x_star.copy()
+    x0[10:] += 0.03
+    sup = GaitSupervisor(lib, gait, "adaptive", params.feedback.algorithm_epsilon)
+    sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)), settings)  # warm
+    per_step = []
+    evals = []
+    x = x0
+    x_plus = sim.model.delta(x)
+    for _ in range(steps):
+        plan = sup.plan_step(x)
+        out = plan.output(x_plus)
+        t0 = time.perf_counter()
+        rec = sim.simulate_step(x_plus, out, settings)
+        per_step.append(time.perf_counter() - t0)
+        evals.append(rec.rhs_evals)
+        x = rec.x_minus
+        x_plus = sim.model.delta(x)
+    rhs = sim.closed_loop_rhs(event_output(g.x_plus, g.x_star, np.zeros(NU)))
+    xs = g.x_plus
+
+    def many():
+        for _ in range(2000):
+            rhs(0.0, xs)
+    rhs_med, _ = _median_time(many, 7)
+    return {"step_ms": 1e3 * statistics.median(per_step),
+            "step_ms_min": 1e3 * min(per_step),
+            "rhs_us": 1e6 * rhs_med / 2000,
+            "rhs_evals_per_step": statistics.median(evals),
+            "real_time_factor_continuous": g.step_duration / statistics.median(per_step)}
+
+
+def bench_sampled(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+    """sampled_step_ms: one step in sampled mode at the control rate (the ROS plant's work)."""
+    g = lib.gait(gait)
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, g.step_duration, mode="sampled")
+    out = event_output(g.x_plus, g.x_star, np.zeros(NU))
+    med, _ = _median_time(lambda: sim.simulate_step(g.x_plus, out, settings), 5)
+    ticks = g.step_duration * params.control.control_rate
+    return {"sampled_step_ms": 1e3 * med, "sampled_tick_us": 1e6 * med / ticks}
+
+
+def bench_jacobian(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+    """jacobian_s: A and F at the fixed point (44 map evaluations over the cores)."""
+    from .poincare import jacobians
+    g = lib.gait(gait)
+    t0 = time.perf_counter()
+    jacobians(params, g.x_star)
+    return {"jacobian_s": time.perf_counter() - t0}
+
+
+def bench_simulate(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+    """simulate_30_steps_s: the section-4 experiment (adaptive policy, 30 steps)."""
+    from .analysis import perturbation_experiment
+    med, _ = _median_time(lambda: perturbation_experiment(params, lib, gait, 0.03,
+                                                          "adaptive", 30), 3)
+    return {"simulate_30_steps_s": med}
+
+
+def bench_transition(params: Params, lib: GaitLibrary) -> dict:
+    """transition_design_s: the xi optimization gait2 -> gait1 from scratch."""
+    from .transition import design_xi
+    t0 = time.perf_counter()
+    res = design_xi(params, lib.gait("gait2"), lib.gait("gait1"))
+    return {"transition_design_s": time.perf_counter() - t0,
+            "transition_design_evaluations": res.evaluations}
+
+
+def machine() -> dict:
+    return {"cpus": os.cpu_count(), "python": platform.python_version(),
+            "machine": platform.machine()}
+
+
+def run(params: Params, lib: GaitLibrary, only: list[str] | None = None,
+        extra: dict[str, Callable[[], dict]] | None = None) -> dict:
+    """All benchmarks (or the named groups) as one dict."""
+    groups: dict[str, Callable[[], dict]] = {
+        "step": lambda: bench_step(params, lib),
+        "sampled": lambda: bench_sampled(params, lib),
+        "jacobian": lambda: bench_jacobian(params, lib),
+        "simulate": lambda: bench_simulate(params, lib),
+        "transition": lambda: bench_transition(params, lib),
+    }
+    groups.update(extra or {})
+    out = {"machine": machine()}
+    for name, fn in groups.items():
+        if only and name not in only:
+            continue
+        t0 = time.perf_counter()
+        try:
+            out.update(fn())
+        except Exception as exc:        # a broken benchmark is reported, not hidden
+            out[f"{name}_error"] = f"{type(exc).__name__}: {exc}"
+        out.setdefault("group_seconds", {})[name] = time.perf_counter() - t0
+    return out

@@ -1,0 +1,209 @@
+"""The ``biped`` command: offline design, analysis, reproduction, reports and benchmarks.
+
+Every subcommand prints a human-readable summary, or one JSON object with ``--json``.
+Bad input (an unknown gait, a malformed file, a NaN) ends with one line on stderr and
+exit status 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import analysis
+from .errors import BipedError
+from .library import DEFAULT_LIBRARY_FILE, load_library, save_library
+from .params import load_params
+
+
+def _emit(data: dict, as_json: bool, text=None) -> None:
+    if as_json:
+        print(json.dumps(analysis.jsonable(data), indent=2))
+    elif text is not None:
+        print(text(data))
+    else:
+        for k, v in analysis.jsonable(data).items():
+            print(f"{k}: {v}")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", help="robot parameter file (default: the shipped robot.yaml)")
+    p.add_argument("--library", help="gait library file (default: the shipped library)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _load(args):
+    return load_params(args.params), load_library(args.library)
+
+
+def cmd_gait_list(args) -> None:
+    _, lib = _load(args)
+    data = analysis.gait_list(lib)
+
+    def text(d):
+        rows = [f"{'name':10s} {'source':10s} {'L [m]':>7s} {'T [s]':>7s} {'v [m/s]':>8s}"]
+        rows += [f"{g['name']:10s} {g['source']:10s} {g['step_length']:7.4f} "
+                 f"{g['step_duration']:7.4f} {g['speed']:8.4f}" for g in d["gaits"]]
+        return "\n".join(rows)
+    _emit(data, args.json, text)
+
+
+def cmd_gait_check(args) -> None:
+    params, lib = _load(args)
+    _emit(analysis.gait_check(params, lib, args.gait), args.json)
+
+
+def cmd_library_build(args) -> None:
+    from .gait_design import build_library
+    from .paths import LIBRARY_SPEC_FILE, read_yaml
+    params = load_params(args.params)
+    spec = read_yaml(args.spec or LIBRARY_SPEC_FILE, "library spec")
+    say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
+    lib = build_library(params, spec, progress=say, transitions=not args.no_transitions)
+    out = Path(args.out or DEFAULT_LIBRARY_FILE)
+    save_library(lib, out)
+    _emit({"library": str(out), "gaits": lib.names(),
+           "transitions": [f"{a}->{b}" for a, b in lib.transitions]}, args.json)
+
+
+def cmd_gains(args) -> None:
+    params, lib = _load(args)
+    data = analysis.gains_report(params, lib, args.gait)
+
+    def text(d):
+        rows = [f"gait {d['gait']}: three largest eigenvalues of A - F K"]
+        for n, ev in d["eigenvalues"].items():
+            rows.append(f"  {n:5s} " + "  ".join(f"{re:+.4f}{im:+.4f}j" for re, im in ev)
+                        + f"   |lambda|max = {d['spectral_radius'][n]:.4f}")
+        return "\n".join(rows)
+    _emit(data, args.json, text)
+
+
+def _parse_state(text: str | None):
+    """A full 16-value state given on the command line as a JSON list or comma-separated."""
+    if text is None:
+        return None
+    try:
+        vals = json.loads(text) if text.strip().startswith("[") else \
+            [float(v) for v in text.split(",")]
+    except ValueError:
+        raise BipedError(f"--state: expected 16 comma-separated numbers, got {text!r}") from None
+    from .model import as_state
+    return as_state(vals, "--state")
+
+
+def cmd_simulate(args) -> None:
+    params, lib = _load(args)
+    if args.steps < 1:
+        raise BipedError("--steps must be at least 1")
+    data, _ = analysis.perturbation_experiment(
+        params, lib, args.gait, args.perturb_velocity, args.policy, args.steps,
+        perturb_all=args.perturb_all, mode=args.mode, x0=_parse_state(args.state))
+
+    def text(d):
+        rows = [f"{'step':>4s} {'n_k':>3s} {'|beta|':>9s} {'|dx|':>10s} {'peak u':>7s}"]
+        for k, (n, b, e, u) in enumerate(zip(d["gain_index_per_step"], d["beta_norm_per_step"],
+                                             d["error_per_step"], d["peak_torque_per_step"]), 1):
+            rows.append(f"{k:4d} {n:3d} {b:9.2e} {e:10.3e} {u:7.3f}")
+        rows.append(f"steps to converge: {d['steps_to_converge']}; fell: {d['fell']}")
+        return "\n".join(rows)
+    _emit(data, args.json, text)
+
+
+def cmd_demo(args) -> None:
+    params, lib = _load(args)
+    for name in args.gaits:
+        data, _ = analysis.perturbation_experiment(params, lib, name, args.perturb_velocity,
+                                                   args.policy, args.steps, mode=args.mode)
+        print(f"\n{name}: {args.steps} steps, policy {args.policy}, {args.mode} mode, "
+              f"{args.perturb_velocity} rad/s on dq3..dq8")
+        print(f"{'step':>4s} {'gait':>6s} {'n_k':>3s} {'|dx|':>10s} {'peak u [N m]':>12s} "
+              f"{'min Fn [N]':>10s}")
+        for k in range(data["steps_walked"]):
+            print(f"{k + 1:4d} {data['gait_per_step'][k]:>6s} {data['gain_index_per_step'][k]:3d} "
+                  f"{data['error_per_step'][k]:10.3e} {data['peak_torque_per_step'][k]:12.3f}")
+        print(f"converged (|dx| < {params.feedback.convergence_tol:g}) at step "
+              f"{data['steps_to_converge']}; fell: {data['fell']}")
+
+
+def cmd_bench(args) -> None:
+    from . import bench
+    params, lib = _load(args)
+    print(json.dumps(analysis.jsonable(bench.run(params, lib, args.only)), indent=2))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="biped", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    gait = sub.add_parser("gait", help="inspect gaits").add_subparsers(dest="gait_cmd",
+                                                                       required=True)
+    p = gait.add_parser("list", help="the gaits of the library")
+    _common(p)
+    p.set_defaults(func=cmd_gait_list)
+    p = gait.add_parser("check", help="MODEL.md checks for one gait")
+    _common(p)
+    p.add_argument("--gait", required=True)
+    p.set_defaults(func=cmd_gait_check)
+
+    lib = sub.add_parser("library", help="build the gait library").add_subparsers(
+        dest="lib_cmd", required=True)
+    p = lib.add_parser("build", help="fixed points, gains and transitions from the spec")
+    p.add_argument("--params")
+    p.add_argument("--spec", help="library spec (default: the shipped gait_library_spec.yaml)")
+    p.add_argument("--out", help="output library file (default: the shipped library)")
+    p.add_argument("--no-transitions", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_library_build)
+
+    p = sub.add_parser("gains", help="DLQR gains and closed-loop eigenvalues (Table 2)")
+    _common(p)
+    p.add_argument("--gait", required=True)
+    p.set_defaults(func=cmd_gains)
+
+    p = sub.add_parser("simulate", help="walk from a velocity perturbation (section 4)")
+    _common(p)
+    p.add_argument("--gait", required=True)
+    p.add_argument("--perturb-velocity", type=float, default=0.03)
+    p.add_argument("--perturb-all", action="store_true",
+                   help="also perturb dq1, dq2 (leaves this model's basin of attraction)")
+    p.add_argument("--policy", default="adaptive",
+                   help="adaptive, K1..K4 or none (default adaptive)")
+    p.add_argument("--steps", type=int, default=30)
+    p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
+    p.add_argument("--state", help="start from this pre-impact state instead (16 numbers)")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("demo", help="offline demo: walk each gait and print a per-step table")
+    _common(p)
+    p.add_argument("--gaits", nargs="+", default=["gait1", "gait2"])
+    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--policy", default="adaptive")
+    p.add_argument("--perturb-velocity", type=float, default=0.03)
+    p.add_argument("--mode", choices=("continuous", "sampled"), default="sampled")
+    p.set_defaults(func=cmd_demo)
+    p = sub.add_parser("bench", help="benchmarks, printed as JSON")
+    p.add_argument("--params")
+    p.add_argument("--library")
+    p.add_argument("--only", nargs="+", help="benchmark groups to run")
+    p.set_defaults(func=cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except BipedError as exc:
+        print(f"biped: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("biped: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

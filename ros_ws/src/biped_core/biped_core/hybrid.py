@@ -1,0 +1,321 @@
+"""Hybrid simulation of model (7): one step from x^+ to the next impact, and walking.
+
+Two modes share the event logic:
+
+* ``continuous``: the closed loop of eq. (11)/(22) integrated with scipy's DOP853
+  (8th order, tolerances <= 1e-9); used for analysis (Poincare maps, design).
+* ``sampled``: the torque is computed at the control rate from the sampled state and
+  held (zero-order hold) while the plant integrates; exactly what the ROS loop does,
+  tick by tick, through ``integrate_interval``.
+
+The step ends at the switching surface S = {z_sw = 0, x_sw > 0, foot moving down}. The
+crossing while the foot leaves the ground behind the stance foot (x_sw < 0) is masked by
+the event function z_sw + max(0, -x_sw), continuous and equal to z_sw in front. The event
+is located on the solver's dense output with Brent's method to |z_sw| < 1e-12 m.
+
+A fall ends the step with a reason: theta_dot <= 0, stance-hip height below the limit,
+or no impact within ``step_time_factor`` times the nominal step time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.integrate import DOP853
+from scipy.optimize import brentq
+
+from .control import Controller, Output
+from .errors import InputError
+from .model import NQ, NU, BipedModel, ImpactResult, as_state, theta, theta_dot
+from .params import Params
+
+MODES = ("continuous", "sampled")
+ANALYSIS_TOL = 1e-10       # rtol = atol of the continuous mode by default
+STRICT_TOL = 1e-12         # for fixed points and Jacobians
+SAMPLED_TOL = 1e-10        # plant integration inside one zero-order-hold interval
+EVENT_XTOL = 1e-15         # Brent tolerance on time; |dz/dt| < 1 m/s gives |z_sw| < 1e-12
+
+
+@dataclass(frozen=True)
+class StepSettings:
+    """How one step is integrated."""
+
+    mode: str = "continuous"
+    rtol: float = ANALYSIS_TOL
+    atol: float = ANALYSIS_TOL
+    control_rate: float = 1000.0        # sampled mode [Hz]
+    t_max: float = 1.05                 # fall if no impact by then [s]
+    hip_height_min: float = 0.30        # fall below this stance-hip height [m]
+    record_dt: float | None = None      # also record on this uniform grid (continuous mode)
+    theta_stop: float | None = None     # end the step when theta reaches this (no impact)
+    impact: bool = True                 # False: ignore the ground (virtual continuation)
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise InputError(f"unknown simulation mode {self.mode!r}; expected one of {MODES}")
+        if not (0 < self.rtol <= 1e-6 and 0 < self.atol <= 1e-6):
+            raise InputError("integration tolerances must lie in (0, 1e-6]")
+        if not self.control_rate > 0:
+            raise InputError("control_rate must be positive")
+
+
+def settings_from_params(params: Params, nominal_step_time: float = 0.35,
+                         **overrides) -> StepSettings:
+    """StepSettings with the limits and control rate of a parameter file."""
+    base = dict(control_rate=params.control.control_rate,
+                t_max=params.limits.step_time_factor * nominal_step_time,
+                hip_height_min=params.limits.hip_height_min)
+    base.update(overrides)
+    return StepSettings(**base)
+
+
+@dataclass
+class StepRecord:
+    """One step from x^+ to x^- (or to a fall), with its physical margins."""
+
+    x_plus: np.ndarray
+    x_minus: np.ndarray
+    duration: float
+    impacted: bool
+    fall: str | None
+    t: np.ndarray                   # record grid [s]
+    x: np.ndarray                   # (N, 16) states on the grid
+    u: np.ndarray                   # (N, 6) torques [N m]
+    grf: np.ndarray                 # (N, 3) stance-foot contact force [N]
+    z_sw: np.ndarray                # (N,) swing-foot height [m]
+    rhs_evals: int
+    output: Output | None = None
+    impact: ImpactResult | None = None
+    violations: list[str] = field(default_factory=list)
+
+    @property
+    def peak_torque_per_joint(self) -> np.ndarray:
+        return np.max(np.abs(self.u), axis=0) if len(self.u) else np.zeros(NU)
+
+    @property
+    def peak_torque(self) -> float:
+        return float(np.max(self.peak_torque_per_joint))
+
+    @property
+    def min_normal_force(self) -> float:
+        return float(np.min(self.grf[:, 2]))
+
+    @property
+    def max_friction_ratio(self) -> float:
+        fn = np.maximum(self.grf[:, 2], 1e-12)
+        return float(np.max(np.hypot(self.grf[:, 0], self.grf[:, 1]) / fn))
+
+    @property
+    def swing_clearance(self) -> float:
+        """Largest swing-foot height over the step [m]."""
+        return float(np.max(self.z_sw))
+
+    @property
+    def min_interior_swing_height(self) -> float:
+        """Lowest swing-foot height over the middle 90 % of the step [m] (must be > 0)."""
+        inner = (self.t > 0.05 * self.duration) & (self.t < 0.95 * self.duration)
+        return float(np.min(self.z_sw[inner])) if np.any(inner) else float("nan")
+
+
+class _Event:
+    """A terminal event g(x) = 0 crossed downwards (g from > 0 to <= 0)."""
+
+    def __init__(self, name: str, g: Callable[[np.ndarray], float]):
+        self.name, self.g = name, g
+
+
+def _advance(solver: DOP853, events: Sequence[_Event], g_prev: list[float],
+             on_step: Callable[[float, np.ndarray], None] | None):
+    """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
+    while solver.status == "running":
+        t_old = solver.t
+        solver.step()
+        if solver.status == "failed":
+            raise RuntimeError(f"integration failed at t = {t_old:.6f} s (step size too small)")
+        hits = []
+        for i, ev in enumerate(events):
+            g_new = ev.g(solver.y)
+            if g_prev[i] > 0.0 >= g_new:
+                hits.append(i)
+            g_prev[i] = g_new
+        if hits:
+            dense = solver.dense_output()
+            best = None
+            for i in hits:
+                ev = events[i]
+                te = brentq(lambda s: ev.g(dense(s)), t_old, solver.t, xtol=EVENT_XTOL,
+                            rtol=4 * np.finfo(float).eps)
+                if best is None or te < best[1]:
+                    best = (ev, te)
+            return best[0], best[1], dense(best[1])
+        if on_step is not None:
+            on_step(solver.t, solver.y)
+    return None
+
+
+class Simulator:
+    """The plant and its closed loop for one robot model; integrates steps and walks."""
+
+    def __init__(self, model: BipedModel, controller: Controller):
+        self.model = model
+        self.controller = controller
+        self.rhs_evals = 0
+
+    @classmethod
+    def from_params(cls, params: Params) -> "Simulator":
+        model = BipedModel(params.robot)
+        return cls(model, Controller(model, params.control))
+
+    # ---- right-hand sides ------------------------------------------------------------
+    def closed_loop_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
+        ctrl = self.controller
+
+        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+            self.rhs_evals += 1
+            return np.concatenate((x[NQ:], ctrl.acceleration(output, x)))
+        return rhs
+
+    def plant_rhs(self, u: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+        model = self.model
+
+        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+            self.rhs_evals += 1
+            return np.concatenate((x[NQ:], model.forward_dynamics(x[:NQ], x[NQ:], u)))
+        return rhs
+
+    # ---- events ----------------------------------------------------------------------
+    def _events(self, settings: StepSettings) -> list[_Event]:
+        model = self.model
+
+        def ground(x: np.ndarray) -> float:
+            p = model.swing_foot(x[:NQ])
+            return float(p[2] + max(0.0, -p[0]))
+
+        events = [_Event("theta_dot <= 0 (the robot stalls or walks backwards)",
+                         lambda x: theta_dot(x[NQ:])),
+                  _Event(f"stance hip below {settings.hip_height_min:.3f} m",
+                         lambda x: model.hip_height(x[:NQ]) - settings.hip_height_min)]
+        if settings.impact:
+            events.insert(0, _Event("impact", ground))
+        if settings.theta_stop is not None:
+            events.append(_Event("theta_stop", lambda x: settings.theta_stop - theta(x[:NQ])))
+        return events
+
+    # ---- one zero-order-hold interval (the ROS simulator's tick) ----------------------
+    def integrate_interval(self, x: np.ndarray, u: np.ndarray, dt: float,
+                           settings: StepSettings, t0: float = 0.0):
+        """Integrate the plant under constant torque u over [t0, t0 + dt].
+
+        Returns (t_end, x_end, event_name or None). The event is the first of: impact,
+        theta_dot <= 0, hip too low; its state is located on the dense output.
+        """
+        events = self._events(settings)
+        g_prev = [ev.g(x) for ev in events]
+        # A state already past an event (e.g. a fall at the previous tick) is not re-detected.
+        g_prev = [g if g > 0 else np.inf for g in g_prev]
+        t1 = t0 + dt
+        solver = DOP853(self.plant_rhs(u), t0, x, t1, rtol=settings.rtol,
+                        atol=settings.atol, first_step=t1 - t0)
+        hit = _advance(solver, events, g_prev, None)
+        if hit is None:
+            return solver.t, solver.y.copy(), None
+        ev, te, xe = hit
+        return te, xe, ev.name
+
+    # ---- one step --------------------------------------------------------------------
+    def simulate_step(self, x_plus, output: Output, settings: StepSettings) -> StepRecord:
+        """Integrate one step of the closed loop from x^+ until impact or a fall."""
+        x_plus = as_state(x_plus, "initial state")
+        evals0 = self.rhs_evals
+        ts: list[float] = [0.0]
+        xs: list[np.ndarray] = [x_plus.copy()]
+        us: list[np.ndarray] | None = None
+        try:
+            if settings.mode == "continuous":
+                end = self._continuous(x_plus, output, settings, ts, xs)
+            else:
+                us = []
+                end = self._sampled(x_plus, output, settings, ts, xs, us)
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            # The closed loop broke down (a singular decoupling matrix, a collapsing step
+            # size): the robot is falling. Keep what was integrated and say why.
+            end = ts[-1], xs[-1], f"integration failed: {exc}"
+            if us is not None:
+                del xs[len(us):]
+                ts[:] = ts[:len(xs)]
+                us.append(us[-1] if us else np.zeros(NU))
+        t_end, x_end, reason = end
+        impacted = reason == "impact"
+        fall = None if impacted or reason == "theta_stop" else reason
+        t = np.asarray(ts)
+        X = np.asarray(xs)
+        U, grf = self._loads(output, X, us)
+        zsw = np.array([self.model.swing_foot(xi[:NQ])[2] for xi in X])
+        rec = StepRecord(x_plus=x_plus, x_minus=x_end, duration=t_end, impacted=impacted,
+                         fall=fall, t=t, x=X, u=U, grf=grf, z_sw=zsw,
+                         rhs_evals=self.rhs_evals - evals0, output=output)
+        return rec
+
+    def _continuous(self, x_plus, output, settings, ts, xs):
+        events = self._events(settings)
+        g_prev = [ev.g(x_plus) for ev in events]
+        solver = DOP853(self.closed_loop_rhs(output), 0.0, x_plus, settings.t_max,
+                        rtol=settings.rtol, atol=settings.atol)
+        grid = settings.record_dt
+
+        def on_step(t, y):
+            if grid:
+                dense = solver.dense_output()
+                n0 = int(np.floor(ts[-1] / grid)) + 1
+                for k in range(n0, int(np.floor(t / grid)) + 1):
+                    if k * grid < t:
+                        ts.append(k * grid)
+                        xs.append(dense(k * grid))
+            ts.append(t)
+            xs.append(y.copy())
+
+        hit = _advance(solver, events, g_prev, on_step)
+        if hit is None:
+            return solver.t, solver.y.copy(), (f"no impact within {settings.t_max:.3f} s")
+        ev, te, xe = hit
+        if grid:
+            on_step_dense = solver.dense_output()
+            n0 = int(np.floor(ts[-1] / grid)) + 1
+            for k in range(n0, int(np.floor(te / grid)) + 1):
+                if k * grid < te:
+                    ts.append(k * grid)
+                    xs.append(on_step_dense(k * grid))
+        ts.append(te)
+        xs.append(xe.copy())
+        return te, xe, ev.name
+
+    def _sampled(self, x_plus, output, settings, ts, xs, us):
+        dt = 1.0 / settings.control_rate
+        x, t = x_plus, 0.0
+        for k in range(int(np.ceil(settings.t_max / dt))):
+            u = self.controller.torque(output, x)
+            us.append(u)
+            t, x, reason = self.integrate_interval(x, u, dt, settings, t0=k * dt)
+            ts.append(t)
+            xs.append(x.copy())
+            if reason is not None:
+                us.append(u)
+                return t, x, reason
+        us.append(self.controller.torque(output, x))
+        return t, x, f"no impact within {settings.t_max:.3f} s"
+
+    def _loads(self, output: Output, X: np.ndarray, us):
+        """Torques and contact forces on the record grid."""
+        n = len(X)
+        U = np.empty((n, NU))
+        grf = np.empty((n, 3))
+        for i, xi in enumerate(X):
+            if us is None:
+                ui, ddq = self.controller.closed_loop(output, xi)
+            else:
+                ui = us[min(i, len(us) - 1)]   # the held torque acting on the interval from xi
+                ddq = self.model.forward_dynamics(xi[:NQ], xi[NQ:], ui)
+            U[i] = ui
+            grf[i] = self.model.ground_reaction(xi[:NQ], xi[NQ:], ddq)
+        return U, grf

@@ -1,0 +1,248 @@
+"""The gait library: a YAML data file read by the core, the commands and the nodes.
+
+Per gait it holds what was published (if anything) and what was computed from it: the
+fixed point x* of P(x; x, 0) (``poincare.periodic_gait``), x^+ = Delta(x*), the step's
+geometry and timing, the open-loop eigenvalues, the gains K1..K4 and their closed-loop
+eigenvalues. Per ordered pair of gaits it holds the transition parameters xi (eq. 25).
+Every entry says whether it is ``published`` or ``designed``; computed values sit under
+``computed``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import ConfigError, UnknownGaitError
+from .model import NU, NX
+from .params import DATA_DIR
+
+DEFAULT_LIBRARY_FILE = DATA_DIR / "gait_library.yaml"
+FORMAT = "biped-gait-library"
+VERSION = 1
+SOURCES = ("published", "designed")
+
+
+@dataclass
+class Gait:
+    """One periodic gait."""
+
+    name: str
+    source: str                             # "published" or "designed"
+    x_star: np.ndarray                      # fixed point: desired final state x^- (16)
+    x_plus: np.ndarray                      # Delta(x*) (16)
+    residual: float                         # ||P(x*; x*, 0) - x*||
+    step_length: float                      # [m]
+    step_width: float                       # [m]
+    step_duration: float                    # [s]
+    speed: float                            # [m/s]
+    published: dict = field(default_factory=dict)
+    eigenvalues_open_loop: list = field(default_factory=list)
+    gains: dict[str, np.ndarray] = field(default_factory=dict)
+    closed_loop_eigenvalues: dict[str, list] = field(default_factory=dict)
+    design: dict = field(default_factory=dict)
+
+
+@dataclass
+class TransitionParams:
+    """xi of eq. (25) for the one-step transition from ``source`` to ``target``."""
+
+    source: str
+    target: str
+    xi: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class GaitLibrary:
+    gaits: dict[str, Gait]
+    transitions: dict[tuple[str, str], TransitionParams] = field(default_factory=dict)
+    notes: str = ""
+    path: str = ""
+
+    def gait(self, name: str) -> Gait:
+        try:
+            return self.gaits[name]
+        except KeyError:
+            raise UnknownGaitError(f"unknown gait {name!r}; the library {self.path or ''} holds: "
+                                   f"{', '.join(sorted(self.gaits)) or '(none)'}") from None
+
+    def transition(self, source: str, target: str) -> TransitionParams | None:
+        self.gait(source)
+        self.gait(target)
+        return self.transitions.get((source, target))
+
+    def names(self) -> list[str]:
+        return list(self.gaits)
+
+
+# ---- parsing ----------------------------------------------------------------------------------
+def _vector(value: Any, size: int, where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: expected {size} numbers") from None
+    if arr.shape != (size,):
+        raise ConfigError(f"{where}: expected {size} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: contains NaN or infinite values")
+    return arr
+
+
+def _matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: expected a {shape[0]}x{shape[1]} matrix") from None
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: expected a finite {shape[0]}x{shape[1]} matrix, "
+                          f"got shape {arr.shape}")
+    return arr
+
+
+def _number(sec: dict, key: str, where: str) -> float:
+    if key not in sec:
+        raise ConfigError(f"{where}: missing field '{key}'")
+    try:
+        val = float(sec[key])
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}.{key}: expected a number, got {sec[key]!r}") from None
+    if not math.isfinite(val):
+        raise ConfigError(f"{where}.{key}: not finite")
+    return val
+
+
+def _require(sec: dict, key: str, where: str) -> Any:
+    if not isinstance(sec, dict) or key not in sec:
+        raise ConfigError(f"{where}: missing field '{key}'")
+    return sec[key]
+
+
+def _parse_gait(name: str, doc: Any, where: str) -> Gait:
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{where}: expected a mapping")
+    source = _require(doc, "source", where)
+    if source not in SOURCES:
+        raise ConfigError(f"{where}.source: expected one of {SOURCES}, got {source!r}")
+    comp = _require(doc, "computed", where)
+    cw = f"{where}.computed"
+    gains = {}
+    for gname, K in (comp.get("gains") or {}).items():
+        gains[str(gname)] = _matrix(K, (NU, NX), f"{cw}.gains.{gname}")
+    published = doc.get("published") or {}
+    if source == "published":
+        _vector(_require(published, "x_minus", f"{where}.published"), NX,
+                f"{where}.published.x_minus")
+    return Gait(
+        name=name, source=source,
+        x_star=_vector(_require(comp, "x_star", cw), NX, f"{cw}.x_star"),
+        x_plus=_vector(_require(comp, "x_plus", cw), NX, f"{cw}.x_plus"),
+        residual=_number(comp, "residual", cw),
+        step_length=_number(comp, "step_length", cw),
+        step_width=_number(comp, "step_width", cw),
+        step_duration=_number(comp, "step_duration", cw),
+        speed=_number(comp, "speed", cw),
+        published=published,
+        eigenvalues_open_loop=list(comp.get("eigenvalues_open_loop") or []),
+        gains=gains,
+        closed_loop_eigenvalues=dict(comp.get("closed_loop_eigenvalues") or {}),
+        design=dict(doc.get("design") or {}),
+    )
+
+
+def parse_library(doc: Any, path: str = "<library>") -> GaitLibrary:
+    """Validate a parsed YAML document; raise ConfigError naming the first problem."""
+    if not isinstance(doc, dict):
+        raise ConfigError(f"gait library {path}: expected a mapping at the top level")
+    if doc.get("format") != FORMAT:
+        raise ConfigError(f"gait library {path}: 'format' must be {FORMAT!r}")
+    if doc.get("version") != VERSION:
+        raise ConfigError(f"gait library {path}: unsupported version {doc.get('version')!r}")
+    gdocs = doc.get("gaits")
+    if not isinstance(gdocs, dict) or not gdocs:
+        raise ConfigError(f"gait library {path}: 'gaits' must be a non-empty mapping")
+    gaits = {str(n): _parse_gait(str(n), g, f"gait library {path}: gaits.{n}")
+             for n, g in gdocs.items()}
+    transitions = {}
+    for i, t in enumerate(doc.get("transitions") or []):
+        where = f"gait library {path}: transitions[{i}]"
+        src, dst = str(_require(t, "from", where)), str(_require(t, "to", where))
+        for g in (src, dst):
+            if g not in gaits:
+                raise ConfigError(f"{where}: refers to unknown gait {g!r}")
+        transitions[(src, dst)] = TransitionParams(
+            src, dst, _vector(_require(t, "xi", where), NU, f"{where}.xi"),
+            {k: v for k, v in t.items() if k not in ("from", "to", "xi")})
+    return GaitLibrary(gaits, transitions, str(doc.get("notes", "")), path)
+
+
+def load_library(path: str | Path | None = None) -> GaitLibrary:
+    """Read a gait library (default: the shipped ``gait_library.yaml``)."""
+    p = Path(path) if path is not None else DEFAULT_LIBRARY_FILE
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read gait library {p}: {exc.strerror}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"gait library {p}: not valid YAML: {exc}") from None
+    return parse_library(doc, str(p))
+
+
+# ---- writing ----------------------------------------------------------------------------------
+def _plain(value: Any) -> Any:
+    """numpy -> plain Python for YAML (floats keep their full repr precision)."""
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (np.floating, float)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    return value
+
+
+def eigen_pairs(ev: np.ndarray, n: int | None = None) -> list[list[float]]:
+    """Eigenvalues as [re, im] pairs (the first n, already sorted)."""
+    ev = np.asarray(ev)[:n] if n else np.asarray(ev)
+    return [[float(e.real), float(e.imag)] for e in ev]
+
+
+def library_document(lib: GaitLibrary) -> dict:
+    gaits = {}
+    for name, g in lib.gaits.items():
+        entry: dict[str, Any] = {"source": g.source}
+        if g.published:
+            entry["published"] = g.published
+        if g.design:
+            entry["design"] = g.design
+        entry["computed"] = {
+            "x_star": g.x_star, "x_plus": g.x_plus, "residual": g.residual,
+            "step_length": g.step_length, "step_width": g.step_width,
+            "step_duration": g.step_duration, "speed": g.speed,
+            "eigenvalues_open_loop": g.eigenvalues_open_loop,
+            "gains": g.gains, "closed_loop_eigenvalues": g.closed_loop_eigenvalues,
+        }
+        gaits[name] = entry
+    transitions = [{"from": t.source, "to": t.target, "xi": t.xi, **t.info}
+                   for t in lib.transitions.values()]
+    return _plain({"format": FORMAT, "version": VERSION, "notes": lib.notes,
+                   "gaits": gaits, "transitions": transitions})
+
+
+def save_library(lib: GaitLibrary, path: str | Path) -> None:
+    """Write the library (atomically: a partial file never replaces a good one)."""
+    p = Path(path)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text("# Gait library: built by `biped library build`; see README.\n"
+                   + yaml.safe_dump(library_document(lib), sort_keys=False, width=100,
+                                    default_flow_style=None))
+    tmp.replace(p)

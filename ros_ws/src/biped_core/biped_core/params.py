@@ -1,0 +1,147 @@
+"""Parameters of the robot, the controller and the limits, read from one YAML file.
+
+The shipped file is ``biped_core/data/robot.yaml``; every number of MODEL.md lives
+there and nowhere else. ``load_params(path)`` reads another file with the same
+schema (for a user's own robot).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+DATA_DIR = Path(str(resources.files("biped_core") / "data")).resolve()
+DEFAULT_PARAMS_FILE = DATA_DIR / "robot.yaml"
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Structural parameters (MODEL.md): point masses, no rotational inertia."""
+
+    g: float
+    L1: float
+    L2: float
+    W: float
+    L3: float
+    m1: float
+    m2: float
+    m3: float
+
+    @property
+    def total_mass(self) -> float:
+        return 2.0 * (self.m1 + self.m2) + self.m3
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Output PD gains of eqs. (11) and (22) and the control rate of the sampled loop."""
+
+    Kp: float
+    Kd: float
+    epsilon: float
+    control_rate: float
+
+
+@dataclass(frozen=True)
+class DlqrWeight:
+    name: str
+    Q: float
+    R: float
+
+
+@dataclass(frozen=True)
+class FeedbackParams:
+    """Table 1 weights, the epsilon of Algorithm 1 and the convergence tolerance."""
+
+    dlqr: tuple[DlqrWeight, ...]
+    algorithm_epsilon: float
+    convergence_tol: float
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Physical limits of the ground and the actuators, and fall thresholds."""
+
+    mu: float
+    torque: float
+    hip_height_min: float
+    step_time_factor: float
+
+
+@dataclass(frozen=True)
+class Params:
+    robot: RobotParams
+    control: ControlParams
+    feedback: FeedbackParams
+    transition_delta: float
+    limits: Limits
+    source: str = field(default="", compare=False)
+
+
+def _section(doc: dict, name: str, path: str) -> dict:
+    sec = doc.get(name)
+    if not isinstance(sec, dict):
+        raise ConfigError(f"{path}: missing section '{name}'")
+    return sec
+
+
+def _positive(sec: dict, key: str, where: str, allow_zero: bool = False) -> float:
+    if key not in sec:
+        raise ConfigError(f"{where}: missing field '{key}'")
+    try:
+        val = float(sec[key])
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}.{key}: expected a number, got {sec[key]!r}") from None
+    if not math.isfinite(val) or val < 0 or (val == 0 and not allow_zero):
+        raise ConfigError(f"{where}.{key}: expected a positive finite number, got {val!r}")
+    return val
+
+
+def parse_params(doc: Any, path: str = "<params>") -> Params:
+    """Validate a parsed YAML document and build ``Params``; raise ConfigError if malformed."""
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    r = _section(doc, "robot", path)
+    robot = RobotParams(**{k: _positive(r, k, f"{path}:robot") for k in
+                           ("g", "L1", "L2", "W", "L3", "m1", "m2", "m3")})
+    c = _section(doc, "control", path)
+    control = ControlParams(**{k: _positive(c, k, f"{path}:control") for k in
+                               ("Kp", "Kd", "epsilon", "control_rate")})
+    f = _section(doc, "feedback", path)
+    rows = f.get("dlqr")
+    if not isinstance(rows, list) or not rows:
+        raise ConfigError(f"{path}:feedback.dlqr: expected a non-empty list of {{name, Q, R}}")
+    weights = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict) or "name" not in row:
+            raise ConfigError(f"{path}:feedback.dlqr[{i}]: expected {{name, Q, R}}")
+        weights.append(DlqrWeight(str(row["name"]), _positive(row, "Q", f"{path}:feedback.dlqr[{i}]"),
+                                  _positive(row, "R", f"{path}:feedback.dlqr[{i}]")))
+    feedback = FeedbackParams(tuple(weights), _positive(f, "algorithm_epsilon", f"{path}:feedback"),
+                              _positive(f, "convergence_tol", f"{path}:feedback"))
+    t = _section(doc, "transition", path)
+    lim = _section(doc, "limits", path)
+    limits = Limits(**{k: _positive(lim, k, f"{path}:limits") for k in
+                       ("mu", "torque", "hip_height_min", "step_time_factor")})
+    return Params(robot, control, feedback, _positive(t, "delta", f"{path}:transition"), limits,
+                  source=path)
+
+
+def load_params(path: str | Path | None = None) -> Params:
+    """Read a parameter file (default: the shipped ``robot.yaml``)."""
+    p = Path(path) if path is not None else DEFAULT_PARAMS_FILE
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read parameter file {p}: {exc.strerror}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    return parse_params(doc, str(p))

@@ -1,0 +1,190 @@
+"""Poincare analysis on the switching surface: the map P(x, beta) of eq. (14), fixed points,
+and the Jacobians A = dP/dx, F = dP/dbeta by central differences, computed in parallel.
+
+P maps a pre-impact state x_{k-1} in S to the next one: x^+ = Delta(x_{k-1}), then one step
+under the event-based output of eq. (12) with h_e built from that x^+ and the gait's desired
+final state, and h_s(theta, beta) of eq. (13).
+
+A gait is defined by its desired final state x_d; it is periodic when x_d is a fixed point
+of its own map, P(x_d; x_d, 0) = x_d, so that the Bezier coefficients of eq. (9) built from
+Delta(x_d) and x_d describe the orbit exactly. ``periodic_gait`` finds such an x_d near a
+given (e.g. published) state by a Gauss-Newton iteration.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+import multiprocessing as mp
+
+import numpy as np
+
+from .control import event_output
+from .errors import BipedError
+from .hybrid import STRICT_TOL, Simulator, StepRecord, StepSettings
+from .model import NQ, NU, NX
+from .params import Params
+
+JACOBIAN_STEP_X = 1e-4
+JACOBIAN_STEP_BETA = 1e-4
+
+
+class MapUndefined(BipedError):
+    """The step from this state does not reach the switching surface (a fall)."""
+
+
+def strict_settings(base: StepSettings | None = None) -> StepSettings:
+    """Continuous mode at tolerance 1e-12, for fixed points and Jacobians."""
+    base = base or StepSettings()
+    return StepSettings(mode="continuous", rtol=STRICT_TOL, atol=STRICT_TOL,
+                        t_max=base.t_max, hip_height_min=base.hip_height_min)
+
+
+def poincare_step(sim: Simulator, x_minus: np.ndarray, x_desired: np.ndarray,
+                  beta: np.ndarray, settings: StepSettings) -> StepRecord:
+    """One application of P (eq. 14) from the pre-impact state ``x_minus``, with its record."""
+    x_plus = sim.model.delta(x_minus)
+    rec = sim.simulate_step(x_plus, event_output(x_plus, x_desired, beta), settings)
+    if not rec.impacted:
+        raise MapUndefined(f"the step does not reach the switching surface: {rec.fall}")
+    return rec
+
+
+def poincare_map(sim: Simulator, x_minus: np.ndarray, x_desired: np.ndarray,
+                 beta: np.ndarray, settings: StepSettings) -> np.ndarray:
+    """P(x_{k-1}, beta_k) of eq. (14)."""
+    return poincare_step(sim, x_minus, x_desired, beta, settings).x_minus
+
+
+# ---- parallel evaluation ------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(params: Params) -> None:
+    _WORKER["sim"] = Simulator.from_params(params)
+
+
+def _eval_task(task):
+    x_minus, x_desired, beta, settings = task
+    return poincare_map(_WORKER["sim"], x_minus, x_desired, beta, settings)
+
+
+def evaluate_many(params: Params, tasks: list, workers: int | None = None) -> list[np.ndarray]:
+    """Evaluate P for many (x_minus, x_desired, beta, settings) tasks over the machine's cores."""
+    workers = workers or os.cpu_count() or 1
+    if workers <= 1 or len(tasks) < 4:
+        _init_worker(params)
+        return [_eval_task(t) for t in tasks]
+    ctx = mp.get_context("fork")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(params,)) as pool:
+        return list(pool.map(_eval_task, tasks, chunksize=max(1, len(tasks) // (4 * workers))))
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """delta x_k = A delta x_{k-1} + F beta_k, the linearization of eq. (14) at x*."""
+
+    A: np.ndarray       # (16, 16)
+    F: np.ndarray       # (16, 6)
+    x_star: np.ndarray
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of A sorted by decreasing magnitude."""
+        ev = np.linalg.eigvals(self.A)
+        return ev[np.argsort(-np.abs(ev))]
+
+
+def jacobians(params: Params, x_star: np.ndarray, settings: StepSettings | None = None,
+              step_x: float = JACOBIAN_STEP_X, step_beta: float = JACOBIAN_STEP_BETA,
+              workers: int | None = None) -> Linearization:
+    """A = dP/dx and F = dP/dbeta at the fixed point x*, by central differences.
+
+    Step sizes: with the map evaluated at tolerance tau = 1e-12 (``strict_settings``), the
+    central-difference error is about h^2 |P'''| / 6 + tau / h, smallest near
+    h = (3 tau / |P'''|)^(1/3) ~ 1e-4 for |P'''| ~ 1 (angles in rad, rates in rad/s, beta in
+    rad are all of order one), where both terms are ~1e-8, i.e. A and F are good to about
+    eight digits. A perturbation of x moves it off S by O(h); P is defined for any state
+    near S (the step starts from Delta(x)), so no projection is needed.
+
+    The 2 x (16 + 6) evaluations are independent and run in parallel.
+    """
+    settings = strict_settings(settings)
+    zero = np.zeros(NU)
+    tasks = []
+    for i in range(NX):
+        e = np.zeros(NX)
+        e[i] = step_x
+        tasks += [(x_star + e, x_star, zero, settings), (x_star - e, x_star, zero, settings)]
+    for j in range(NU):
+        b = np.zeros(NU)
+        b[j] = step_beta
+        tasks += [(x_star, x_star, b, settings), (x_star, x_star, -b, settings)]
+    out = evaluate_many(params, tasks, workers)
+    A = np.column_stack([(out[2 * i] - out[2 * i + 1]) / (2 * step_x) for i in range(NX)])
+    F = np.column_stack([(out[2 * (NX + j)] - out[2 * (NX + j) + 1]) / (2 * step_beta)
+                         for j in range(NU)])
+    return Linearization(A, F, x_star.copy())
+
+
+# ---- periodic gaits -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FixedPointResult:
+    x_star: np.ndarray
+    residual: float         # ||P(x*; x*, 0) - x*||
+    iterations: int
+    history: tuple[float, ...]
+
+
+def periodicity_residual(sim: Simulator, x: np.ndarray, settings: StepSettings) -> np.ndarray:
+    """P(x; x, 0) - x: zero when x is the final state of a periodic gait."""
+    return poincare_map(sim, x, x, np.zeros(NU), settings) - x
+
+
+def periodic_gait(params: Params, x0: np.ndarray, tol: float = 1e-11, max_iter: int = 12,
+                  step: float = 1e-6, workers: int | None = None) -> FixedPointResult:
+    """Newton (Gauss-Newton) solve of P(x; x, 0) = x, x on S, starting from x0.
+
+    The family of periodic gaits near x0 has many dimensions: the joint shape q_a, dq_a of
+    x^- is free and only the zero dynamics (q2, theta_dot, dq2) and the surface z_sw = 0
+    constrain it. The Jacobian of the residual is therefore rank deficient; each iteration
+    takes the minimum-norm correction (truncated-SVD pseudo-inverse), which converges
+    quadratically to the periodic gait nearest x0 in that sense.
+    """
+    settings = strict_settings()
+    sim = Simulator.from_params(params)
+    x = np.asarray(x0, dtype=float).copy()
+
+    def residual(xv: np.ndarray) -> np.ndarray:
+        r = periodicity_residual(sim, xv, settings)
+        return np.concatenate([r, [sim.model.swing_foot(xv[:NQ])[2]]])
+
+    r = residual(x)
+    history = [float(np.linalg.norm(r))]
+    for it in range(1, max_iter + 1):
+        if history[-1] < tol:
+            return FixedPointResult(x, float(np.linalg.norm(r[:NX])), it - 1, tuple(history))
+        tasks = []
+        for i in range(NX):
+            e = np.zeros(NX)
+            e[i] = step
+            tasks += [(x + e, x + e, np.zeros(NU), settings), (x - e, x - e, np.zeros(NU), settings)]
+        out = evaluate_many(params, tasks, workers)
+        cols = []
+        for i in range(NX):
+            e = np.zeros(NX)
+            e[i] = step
+            zp = sim.model.swing_foot((x + e)[:NQ])[2]
+            zm = sim.model.swing_foot((x - e)[:NQ])[2]
+            rp = np.concatenate([out[2 * i] - (x + e), [zp]])
+            rm = np.concatenate([out[2 * i + 1] - (x - e), [zm]])
+            cols.append((rp - rm) / (2 * step))
+        J = np.column_stack(cols)
+        U, s, Vt = np.linalg.svd(J, full_matrices=False)
+        keep = s > 1e-6 * s[0]
+        dx = -(Vt[keep].T @ ((U[:, keep].T @ r) / s[keep]))
+        x = x + dx
+        r = residual(x)
+        history.append(float(np.linalg.norm(r)))
+    raise BipedError(f"periodic-gait Newton did not converge: residual history {history}")

@@ -1,0 +1,257 @@
+"""Step-to-step supervision: which output each step walks under, and multi-step walking.
+
+The supervisor is shared by the offline simulation and the ROS gait manager, so that both
+make the same decisions from the same pre-impact states. For step k it turns x^-_{k-1}
+into a ``StepPlan``:
+
+* ``event``: event-based output of eq. (12) toward the current gait's x*, with
+  beta_k = -K_{n_k}(x_{k-1} - x*) from the gain scheduler (Algorithm 1 or a fixed gain);
+* ``transition``: the transition output of eq. (23) from the source gait's x^+ to the
+  target gait's x*, with the library's xi (one step), after which the target gait's
+  event-based controller takes over with Algorithm 1 restarted at n = 1;
+* ``nominal``: the target gait's fixed h_d (the "naive switch" baseline).
+
+Transition sequencing: a request is accepted only while no other is under way; it is
+planned as a path of one-step transitions through the library (fewest hops). Each hop
+waits until the walk has converged to the current gait (||dx|| below ``hop_tolerance``),
+then walks one transition step. Baselines replace the transition step by a ``direct``
+switch (event-based output toward the new gait from the actual state) or a ``naive``
+switch (the new gait's fixed h_d).
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .control import Output, event_output, nominal_output, transition_output
+from .errors import BipedError, InputError
+from .gains import GainScheduler, check_policy
+from .hybrid import Simulator, StepRecord, StepSettings
+from .library import GaitLibrary
+from .model import NU, NX, as_state
+
+MODES = ("event", "transition", "nominal")
+BASELINES = ("direct", "naive")
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """What one step walks under; everything the controller needs besides x^+."""
+
+    step: int
+    gait: str                       # the gait whose x* the step aims at
+    mode: str                       # "event", "transition" or "nominal"
+    gain_index: int                 # n_k (0: no feedback)
+    amplitude: np.ndarray           # beta_k (event) or xi (transition), 6 values [rad]
+    x_desired: np.ndarray           # desired final state x^- (16)
+    x_reference: np.ndarray | None  # initial state of h (transition/nominal); None: actual x^+
+    error_norm: float               # ||x_{k-1} - x*|| of the gait aimed at
+
+    def output(self, x_plus: np.ndarray) -> Output:
+        """The virtual-constraint output for this step, given the step's actual x^+."""
+        if self.mode == "event":
+            return event_output(x_plus, self.x_desired, self.amplitude)
+        if self.mode == "transition":
+            return transition_output(self.x_reference, self.x_desired, self.amplitude)
+        if self.mode == "nominal":
+            return nominal_output(self.x_reference, self.x_desired)
+        raise InputError(f"unknown step mode {self.mode!r}")
+
+
+@dataclass
+class TransitionRequest:
+    accepted: bool
+    message: str
+    path: list[str] = field(default_factory=list)   # gaits visited, current first
+    first_step: int = -1
+    xi: list[np.ndarray] = field(default_factory=list)
+
+
+class GaitSupervisor:
+    """Gait, gain policy and transition state machine of one walk."""
+
+    def __init__(self, library: GaitLibrary, gait: str, policy: str = "adaptive",
+                 epsilon: float = 5e-2, convergence_tol: float = 2e-6,
+                 hop_tolerance: float | None = None, fixed_points: dict | None = None):
+        self.library = library
+        self.gait = library.gait(gait).name
+        self.policy = policy
+        self.epsilon = epsilon
+        self.convergence_tol = convergence_tol
+        self.hop_tolerance = convergence_tol if hop_tolerance is None else hop_tolerance
+        # x* per gait; the sampled loop has its own fixed points (library "x_star_sampled").
+        self.fixed_points = dict(fixed_points or {})
+        self.scheduler = self._scheduler(self.gait, policy)
+        self.hops: deque[str] = deque()
+        self.target: str | None = None
+        self.baseline: str | None = None
+        self.phase = "walking"          # walking | waiting | converging
+        self.next_step = 1
+        self.first_transition_step = -1
+        self.last_error = float("nan")
+        self.converged = False
+        self.history: list[StepPlan] = []
+
+    # ---- helpers ----------------------------------------------------------------------
+    def x_star(self, gait: str) -> np.ndarray:
+        return self.fixed_points.get(gait, self.library.gait(gait).x_star)
+
+    def _scheduler(self, gait: str, policy: str) -> GainScheduler:
+        g = self.library.gait(gait)
+        if policy != "none" and not g.gains:
+            raise BipedError(f"gait {gait!r} has no gains in the library; run `biped library build`")
+        check_policy(policy, list(g.gains))
+        return GainScheduler(g.gains, policy, self.epsilon)
+
+    def set_policy(self, policy: str) -> None:
+        """Switch between ``adaptive``, a fixed ``K_m`` and ``none`` (takes effect next step)."""
+        self.scheduler = self._scheduler(self.gait, policy)
+        self.policy = policy
+
+    def plan_path(self, target: str) -> list[str]:
+        """Fewest one-step transitions from the current gait to ``target`` (breadth first)."""
+        self.library.gait(target)
+        prev: dict[str, str | None] = {self.gait: None}
+        queue = deque([self.gait])
+        while queue:
+            g = queue.popleft()
+            if g == target:
+                break
+            for (src, dst) in self.library.transitions:
+                if src == g and dst not in prev:
+                    prev[dst] = g
+                    queue.append(dst)
+        if target not in prev:
+            return []
+        path = [target]
+        while prev[path[-1]] is not None:
+            path.append(prev[path[-1]])
+        return path[::-1]
+
+    # ---- requests -----------------------------------------------------------------------
+    def request_transition(self, target: str, use_transition_controller: bool = True,
+                           baseline: str = "direct") -> TransitionRequest:
+        """Accept or reject a transition request; an accepted one starts at the next step
+        at which the walk has converged to the current gait. Rejections change nothing."""
+        if target not in self.library.gaits:
+            return TransitionRequest(False, f"unknown gait {target!r}; the library holds "
+                                            f"{', '.join(self.library.names())}")
+        if self.phase != "walking":
+            return TransitionRequest(False, f"a transition to {self.target!r} is already under "
+                                            f"way (phase {self.phase})")
+        if target == self.gait:
+            return TransitionRequest(False, f"already walking {target!r}")
+        if not use_transition_controller:
+            if baseline not in BASELINES:
+                return TransitionRequest(False, f"unknown baseline {baseline!r}; expected "
+                                                f"one of {BASELINES}")
+            path = [self.gait, target]
+        else:
+            path = self.plan_path(target)
+            if not path:
+                return TransitionRequest(False, f"no chain of designed transitions leads from "
+                                                f"{self.gait!r} to {target!r}")
+        self.hops = deque(path[1:])
+        self.target = target
+        self.baseline = None if use_transition_controller else baseline
+        self.phase = "waiting"
+        xi = [self.library.transitions[(a, b)].xi for a, b in zip(path, path[1:])] \
+            if use_transition_controller else []
+        return TransitionRequest(True, "accepted", path, self.next_step, xi)
+
+    # ---- planning -------------------------------------------------------------------------
+    def plan_step(self, x_prev) -> StepPlan:
+        """The plan of step ``next_step`` from the pre-impact state that ended the last step."""
+        x_prev = as_state(x_prev, "pre-impact state")
+        k = self.next_step
+        dx = x_prev - self.x_star(self.gait)
+        err = float(np.linalg.norm(dx))
+        self.last_error = err
+        self.converged = err < self.convergence_tol
+        if self.hops and err < self.hop_tolerance:
+            plan = self._hop_plan(k, x_prev)
+        else:
+            if self.phase == "converging" and not self.hops and self.converged:
+                self.phase, self.target, self.baseline = "walking", None, None
+            beta, n = self.scheduler.beta(dx)
+            plan = StepPlan(k, self.gait, "event", n, beta, self.x_star(self.gait), None, err)
+        self.history.append(plan)
+        self.next_step = k + 1
+        return plan
+
+    def _hop_plan(self, k: int, x_prev: np.ndarray) -> StepPlan:
+        """One transition step (or baseline switch) from the current gait to the next hop."""
+        source, dest = self.gait, self.hops.popleft()
+        if self.phase == "waiting":
+            self.first_transition_step = k
+        x_dest = self.x_star(dest)
+        err_dest = float(np.linalg.norm(x_prev - x_dest))
+        self.scheduler = self._scheduler(dest, self.policy)     # Algorithm 1 restarts at n = 1
+        if self.baseline is None:
+            xi = self.library.transitions[(source, dest)].xi
+            plan = StepPlan(k, dest, "transition", 0, xi.copy(), x_dest,
+                            self.library.gait(source).x_plus, err_dest)
+        elif self.baseline == "direct":
+            beta, n = self.scheduler.beta(x_prev - x_dest)
+            plan = StepPlan(k, dest, "event", n, beta, x_dest, None, err_dest)
+        else:
+            plan = StepPlan(k, dest, "nominal", 0, np.zeros(NU), x_dest,
+                            self.library.gait(dest).x_plus, err_dest)
+        self.gait = dest
+        self.phase = "converging"
+        return plan
+
+    def status(self) -> dict:
+        return {"gait": self.gait, "target": self.target or self.gait, "phase": self.phase,
+                "gain_index": self.scheduler.index if self.policy != "none" else 0,
+                "error_norm": self.last_error, "converged": self.converged,
+                "policy": self.policy, "hops": list(self.hops)}
+
+
+# ---- walking ----------------------------------------------------------------------------------
+@dataclass
+class WalkResult:
+    steps: list[StepRecord]
+    plans: list[StepPlan]
+    x0: np.ndarray
+    fell: str | None
+
+    def errors(self, x_star_of) -> list[float]:
+        return [float(np.linalg.norm(s.x_minus - x_star_of(p.gait)))
+                for s, p in zip(self.steps, self.plans)]
+
+
+def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
+         settings: StepSettings, requests: dict[int, tuple] | None = None,
+         stop_when_converged: bool = False) -> WalkResult:
+    """Walk up to ``steps`` steps from the pre-impact state x0 (step 1 starts at Delta(x0)).
+
+    ``requests`` maps a step index k to ``request_transition`` arguments, made after step k
+    ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends it.
+    """
+    x = as_state(x0_minus, "initial state", NX)
+    x_plus = sim.model.delta(x)
+    records: list[StepRecord] = []
+    plans: list[StepPlan] = []
+    fell = None
+    requests = dict(requests or {})
+    for k in range(0, steps + 1):
+        if k > 0:
+            plan = supervisor.plan_step(x)
+            rec = sim.simulate_step(x_plus, plan.output(x_plus), settings)
+            records.append(rec)
+            plans.append(plan)
+            if rec.fall:
+                fell = f"step {k}: {rec.fall}"
+                break
+            x = rec.x_minus
+            rec.impact = sim.model.impact(x)
+            x_plus = rec.impact.x_plus
+        if k in requests:
+            supervisor.request_transition(*requests[k])
+        if stop_when_converged and k > 0 and supervisor.phase == "walking" and \
+                np.linalg.norm(x - supervisor.x_star(supervisor.gait)) < supervisor.convergence_tol:
+            break
+    return WalkResult(records, plans, as_state(x0_minus, "initial state", NX), fell)

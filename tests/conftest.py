@@ -1,0 +1,57 @@
+"""Shared fixtures. Every test run gets its own ROS domain on localhost only."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Isolate this run's DDS traffic: localhost only, and a domain id of its own.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+
+from biped_core.hybrid import Simulator  # noqa: E402
+from biped_core.library import load_library  # noqa: E402
+from biped_core.params import load_params  # noqa: E402
+from biped_core.paths import LIBRARY_SPEC_FILE, PAPER_RESULTS_FILE, read_yaml  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="session")
+def library():
+    return load_library()
+
+
+@pytest.fixture(scope="session")
+def spec():
+    return read_yaml(LIBRARY_SPEC_FILE, "library spec")
+
+
+@pytest.fixture(scope="session")
+def paper():
+    return read_yaml(PAPER_RESULTS_FILE, "paper results")
+
+
+@pytest.fixture(scope="session")
+def published(spec):
+    """The published pre-impact states, by gait name."""
+    return {name: np.asarray(g["x_minus"], dtype=float) for name, g in spec["published"].items()}
+
+
+@pytest.fixture()
+def sim(params):
+    return Simulator.from_params(params)
+
+
+@pytest.fixture(scope="session")
+def robot_dict(params):
+    r = params.robot
+    return {"g": r.g, "L1": r.L1, "L2": r.L2, "W": r.W, "L3": r.L3, "m1": r.m1, "m2": r.m2,
+            "m3": r.m3}

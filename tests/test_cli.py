@@ -1,0 +1,79 @@
+"""The ``biped`` command as a user runs it: JSON output and clear errors."""
+import json
+import subprocess
+
+import pytest
+import yaml
+
+from biped_core.library import DEFAULT_LIBRARY_FILE
+
+
+def biped(*args, check=True):
+    proc = subprocess.run(["biped", *args], capture_output=True, text=True, timeout=600)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+@pytest.fixture(scope="module")
+def checks():
+    return {g: json.loads(biped("gait", "check", "--gait", g, "--json").stdout)
+            for g in ("gait1", "gait2")}
+
+
+def test_gait_check_reports_model_md_checks(checks):
+    for name, length, bound in (("gait1", 0.160, 0.03), ("gait2", 0.151, 0.005)):
+        c = checks[name]
+        assert abs(c["z_sw_published"]) < 5e-4
+        assert c["step_length"] == pytest.approx(length, abs=0.002)
+        assert c["step_width"] == pytest.approx(0.165, abs=0.005)
+        assert 0.30 < c["step_duration"] < 0.40
+        assert c["residual_published"] < bound
+        assert c["residual_fixed_point"] < 1e-9
+        re, im = c["eigenvalues_open_loop"][0]
+        assert re < -1 and len(c["eigenvalues_open_loop"]) == 3
+        assert c["kinetic_energy_ratio"] < 1
+        assert c["liftoff_velocity"] > 0
+        assert c["impact_impulse"][2] > 0
+        assert c["min_normal_force"] > 0
+        assert c["max_friction_ratio"] < c["mu"]
+
+
+def test_gait_list_json(library):
+    data = json.loads(biped("gait", "list", "--json").stdout)
+    names = [g["name"] for g in data["gaits"]]
+    assert {"gait1", "gait2"} <= set(names)
+    for g in data["gaits"]:
+        assert set(g) == {"name", "step_length", "speed", "step_duration", "source"}
+        assert g["source"] in ("published", "designed")
+
+
+def assert_clean_error(proc, *fragments):
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    for f in fragments:
+        assert f in proc.stderr, proc.stderr
+
+
+def test_unknown_gait_is_a_clear_error():
+    assert_clean_error(biped("gait", "check", "--gait", "gait9", check=False),
+                       "unknown gait 'gait9'", "gait1")
+
+
+def test_library_with_a_missing_field_is_a_clear_error(tmp_path):
+    doc = yaml.safe_load(DEFAULT_LIBRARY_FILE.read_text())
+    del doc["gaits"]["gait2"]["computed"]["step_length"]
+    bad = tmp_path / "lib.yaml"
+    bad.write_text(yaml.safe_dump(doc))
+    assert_clean_error(biped("gait", "list", "--library", str(bad), check=False),
+                       "gaits.gait2.computed: missing field 'step_length'")
+
+
+def test_state_of_wrong_length_and_nan_are_clear_errors():
+    assert_clean_error(biped("simulate", "--gait", "gait1", "--steps", "1", "--state",
+                             ",".join(["0.1"] * 15), check=False), "expected 16 numbers, got 15")
+    nan_state = ",".join(["0.1"] * 15 + ["nan"])
+    assert_clean_error(biped("simulate", "--gait", "gait1", "--steps", "1", "--state",
+                             nan_state, check=False), "NaN")
+    assert_clean_error(biped("simulate", "--gait", "gait1", "--perturb-velocity", "nan",
+                             check=False), "finite")

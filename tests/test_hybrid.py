@@ -1,0 +1,88 @@
+"""Hybrid simulation: one step, event location, sampled vs continuous, falls."""
+import numpy as np
+import pytest
+
+from biped_core.analysis import sampled_vs_continuous
+from biped_core.control import event_output
+from biped_core.hybrid import StepSettings
+from biped_core.model import NQ, NU
+from biped_core.poincare import poincare_step
+
+
+@pytest.mark.parametrize("gait,bound", [("gait1", 0.03), ("gait2", 0.005)])
+def test_one_step_from_published_state_returns_near_it(sim, published, gait, bound):
+    """MODEL.md check 2: ||P(x-) - x-|| with the Bezier built from Delta(x-) and x-."""
+    x = published[gait]
+    rec = poincare_step(sim, x, x, np.zeros(NU), StepSettings())
+    assert np.linalg.norm(rec.x_minus - x) < bound
+    assert 0.30 < rec.duration < 0.40
+    assert rec.impacted and rec.fall is None
+
+
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_impact_is_located_on_the_switching_surface(sim, library, mode):
+    g = library.gait("gait1")
+    rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
+                            StepSettings(mode=mode))
+    foot = sim.model.swing_foot(rec.x_minus[:NQ])
+    assert rec.impacted
+    assert abs(foot[2]) < 1e-9
+    assert foot[0] > 0
+    assert sim.model.swing_foot_velocity(rec.x_minus[:NQ], rec.x_minus[NQ:])[2] < 0
+
+
+def test_sampled_mode_at_1khz_tracks_the_continuous_mode(params, library):
+    """Joint positions stay within 1e-3 rad of the continuous mode over one step. The
+    zero-order hold is a first-order effect in the sampling period: velocities differ by
+    up to a few 1e-2 rad/s (the sawtooth of the held torque)."""
+    for name in ("gait1", "gait2"):
+        d = sampled_vs_continuous(params, library, name)
+        assert d["max_position_difference"] < 1e-3
+        assert d["max_velocity_difference"] < 5e-2
+        assert d["final_state_difference"] < 1.5e-2
+        assert d["duration_difference"] < 1e-4
+
+
+def test_sampled_error_is_first_order_in_the_period(params, library):
+    import dataclasses
+    p2 = dataclasses.replace(params, control=dataclasses.replace(params.control,
+                                                                 control_rate=2000.0))
+    e1 = sampled_vs_continuous(params, library, "gait1")["final_state_difference"]
+    e2 = sampled_vs_continuous(p2, library, "gait1")["final_state_difference"]
+    assert 1.7 < e1 / e2 < 2.3
+
+
+def test_records_hold_physical_margins(sim, library):
+    g = library.gait("gait1")
+    rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
+                            StepSettings(record_dt=1e-3))
+    assert rec.min_normal_force > 0
+    assert rec.max_friction_ratio < 0.7
+    assert rec.min_interior_swing_height > 0
+    assert rec.swing_clearance > 0.005
+    assert 5.0 < rec.peak_torque < 12.0        # nominal walking peaks near 8 N m
+    assert rec.t[-1] == pytest.approx(rec.duration)
+    assert len(rec.t) == len(rec.x) == len(rec.u) == len(rec.grf)
+
+
+def test_a_stalling_robot_is_reported_as_a_fall(sim, library):
+    g = library.gait("gait1")
+    x = g.x_plus.copy()
+    x[NQ:] *= 0.2                                   # far too slow to vault over the stance leg
+    rec = sim.simulate_step(x, event_output(x, g.x_star, np.zeros(NU)), StepSettings())
+    assert not rec.impacted
+    assert rec.fall is not None and "theta_dot" in rec.fall
+
+
+def test_no_impact_within_the_time_limit_is_a_fall(sim, library):
+    g = library.gait("gait1")
+    rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
+                            StepSettings(t_max=0.1))
+    assert not rec.impacted and "no impact within 0.100 s" in rec.fall
+
+
+def test_a_collapsing_hip_is_a_fall(sim, library):
+    g = library.gait("gait1")
+    rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
+                            StepSettings(hip_height_min=0.536))
+    assert not rec.impacted and "stance hip below" in rec.fall
