@@ -142,13 +142,14 @@ def perturbation_experiment(params: Params, lib: GaitLibrary, name: str, velocit
     settings = settings_from_params(params, gait.step_duration, mode=mode, rtol=tol, atol=tol,
                                     record_dt=record_dt)
     sup = GaitSupervisor(lib, name, policy, params.feedback.algorithm_epsilon,
-                         params.feedback.convergence_tol)
-    x0 = perturbed_state(gait.x_star, velocity, perturb_all) if x0 is None else x0
+                         params.feedback.convergence_tol,
+                         fixed_points=lib.reference_points(mode, settings.control_rate))
+    x0 = perturbed_state(sup.x_star(name), velocity, perturb_all) if x0 is None else x0
     result = walk(sim, sup, x0, steps, settings)
-    summary = walk_summary(result, lambda g: lib.gait(g).x_star, params.feedback.convergence_tol)
+    summary = walk_summary(result, sup.x_star, params.feedback.convergence_tol)
     summary.update({"gait": name, "policy": policy, "perturb_velocity": velocity,
                     "perturb_all": perturb_all, "mode": mode,
-                    "initial_error": float(np.linalg.norm(x0 - gait.x_star))})
+                    "initial_error": float(np.linalg.norm(x0 - sup.x_star(name)))})
     return summary, result
 
 
@@ -173,3 +174,50 @@ def sampled_vs_continuous(params: Params, lib: GaitLibrary, name: str) -> dict:
             "max_position_difference": dq_pos, "max_velocity_difference": dq_vel,
             "final_state_difference": float(np.linalg.norm(samp.x_minus - cont.x_minus)),
             "duration_difference": abs(samp.duration - cont.duration)}
+
+
+def transition_experiment(params: Params, lib: GaitLibrary, source: str, target: str,
+                          baseline: str | None = None, steps_before: int = 3,
+                          steps_after: int = 20, mode: str = "continuous",
+                          record_dt: float | None = 2e-3, tol: float = 1e-9,
+                          policy: str = "adaptive", window: int = 5
+                          ) -> tuple[dict, WalkResult]:
+    """Section 4: walk the source gait (from its fixed point), request the transition after
+    ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller),
+    ``direct`` or ``naive``."""
+    src = lib.gait(source)
+    lib.gait(target)
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, src.step_duration, mode=mode, rtol=tol, atol=tol,
+                                    record_dt=record_dt)
+    sup = GaitSupervisor(lib, source, policy, params.feedback.algorithm_epsilon,
+                         params.feedback.convergence_tol,
+                         fixed_points=lib.reference_points(mode, settings.control_rate))
+    request = (target, baseline is None, baseline or "direct")
+    result = walk(sim, sup, sup.x_star(source), steps_before + steps_after, settings,
+                  requests={steps_before: request})
+    tgt_star = sup.x_star(target)
+    k0 = steps_before                               # the request comes after step k0
+    after = result.steps[k0:]
+    errs = [float(np.linalg.norm(s.x_minus - tgt_star)) for s in after]
+    conv = next((i + 1 for i, e in enumerate(errs) if e < params.feedback.convergence_tol), None)
+    win = after[:1 + window]
+    per_joint = np.max([s.peak_torque_per_joint for s in win], axis=0) if win else np.zeros(NU)
+    summary = walk_summary(result, sup.x_star, params.feedback.convergence_tol)
+    summary.update({
+        "source": source, "target": target, "baseline": baseline or "transition_controller",
+        "request_after_step": k0, "transition_step": sup.first_transition_step,
+        "steps_to_converge": conv, "error_per_step_after_request": errs,
+        "peak_torque": float(np.max(per_joint)), "peak_torque_per_joint": per_joint.tolist(),
+        "peak_torque_before_request": max((s.peak_torque for s in result.steps[:k0]),
+                                          default=float("nan")),
+        "window_steps": len(win),
+        "min_normal_force": min((s.min_normal_force for s in after), default=float("nan")),
+        "max_friction_ratio": max((s.max_friction_ratio for s in after), default=float("nan")),
+        "min_interior_swing_height": min((s.min_interior_swing_height for s in after),
+                                         default=float("nan")),
+        "min_liftoff_velocity": min((s.impact.liftoff_velocity for s in after if s.impact),
+                                    default=float("nan")),
+        "mu": params.limits.mu,
+    })
+    return summary, result

@@ -133,6 +133,40 @@ def cmd_bench(args) -> None:
     print(json.dumps(analysis.jsonable(bench.run(params, lib, args.only)), indent=2))
 
 
+def cmd_transition_design(args) -> None:
+    from .library import TransitionParams
+    from .transition import design_xi
+    params, lib = _load(args)
+    res = design_xi(params, lib.gait(args.source), lib.gait(args.target),
+                    torque_bound=float("inf") if args.no_torque_bound else None)
+    if args.save:
+        lib.transitions[(args.source, args.target)] = TransitionParams(
+            args.source, args.target, res.xi, res.summary())
+        save_library(lib, args.library or DEFAULT_LIBRARY_FILE)
+    _emit({"from": args.source, "to": args.target, "xi": res.xi.tolist(), **res.summary()},
+          args.json)
+
+
+def cmd_transition_simulate(args) -> None:
+    params, lib = _load(args)
+    if lib.transition(args.source, args.target) is None and args.baseline is None:
+        raise BipedError(f"the library has no xi for {args.source} -> {args.target}; run "
+                         f"`biped transition design --from {args.source} --to {args.target} --save`")
+    data, _ = analysis.transition_experiment(params, lib, args.source, args.target,
+                                             baseline=args.baseline, mode=args.mode,
+                                             steps_after=args.steps)
+    _emit(data, args.json)
+
+
+def cmd_reproduce(args) -> None:
+    from .reproduce import reproduce
+    params, lib = _load(args)
+    out = Path(args.out)
+    reproduce(params, lib, out, progress=lambda m: print(m, file=sys.stderr))
+    print((out / "reproduction.md").read_text())
+    print(f"figures and tables in {out}/")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="biped", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -184,6 +218,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--perturb-velocity", type=float, default=0.03)
     p.add_argument("--mode", choices=("continuous", "sampled"), default="sampled")
     p.set_defaults(func=cmd_demo)
+    tr = sub.add_parser("transition", help="the transition controller").add_subparsers(
+        dest="tr_cmd", required=True)
+    p = tr.add_parser("design", help="optimize xi (eqs. 25-26)")
+    _common(p)
+    p.add_argument("--from", dest="source", required=True)
+    p.add_argument("--to", dest="target", required=True)
+    p.add_argument("--no-torque-bound", action="store_true",
+                   help="drop the torque-envelope constraint (the paper's problem as printed)")
+    p.add_argument("--save", action="store_true", help="store xi in the library file")
+    p.set_defaults(func=cmd_transition_design)
+    p = tr.add_parser("simulate", help="walk a transition (or a baseline)")
+    _common(p)
+    p.add_argument("--from", dest="source", required=True)
+    p.add_argument("--to", dest="target", required=True)
+    p.add_argument("--baseline", choices=("direct", "naive"))
+    p.add_argument("--steps", type=int, default=20, help="steps after the request")
+    p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
+    p.set_defaults(func=cmd_transition_simulate)
+
+    p = sub.add_parser("reproduce", help="the paper's tables and figures next to ours")
+    _common(p)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_reproduce)
+
     p = sub.add_parser("bench", help="benchmarks, printed as JSON")
     p.add_argument("--params")
     p.add_argument("--library")

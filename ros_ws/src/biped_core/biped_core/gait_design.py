@@ -13,7 +13,7 @@ from .hybrid import Simulator, StepRecord, StepSettings
 from .library import Gait, eigen_pairs
 from .model import NU, ImpactResult
 from .params import Params
-from .poincare import Linearization, jacobians, strict_settings
+from .poincare import Linearization, closed_loop_fixed_point, jacobians, strict_settings
 
 
 @dataclass(frozen=True)
@@ -53,12 +53,18 @@ def characterize(params: Params, name: str, source: str, x_star: np.ndarray, res
     lin = jacobians(params, x_star, workers=workers)
     gains = dlqr_gains(lin, params.feedback)
     closed = {n: eigen_pairs(closed_loop_eigenvalues(lin, K), 3) for n, K in gains.items()}
+    rate = params.control.control_rate
+    sampled = closed_loop_fixed_point(params, x_star, StepSettings(mode="sampled",
+                                                                   control_rate=rate),
+                                      workers=workers)
     gait = Gait(
         name=name, source=source, x_star=x_star, x_plus=sim.model.delta(x_star),
         residual=residual, step_length=chk.step_length, step_width=chk.step_width,
         step_duration=chk.step.duration, speed=chk.step_length / chk.step.duration,
         published=published or {}, eigenvalues_open_loop=eigen_pairs(lin.eigenvalues, 3),
-        gains=gains, closed_loop_eigenvalues=closed, design=design or {})
+        gains=gains, closed_loop_eigenvalues=closed, design=design or {},
+        sampled={"control_rate": rate, "x_star": sampled.x_star, "residual": sampled.residual,
+                 "distance_to_x_star": float(np.linalg.norm(sampled.x_star - x_star))})
     return gait, lin
 
 

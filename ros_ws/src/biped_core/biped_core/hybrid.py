@@ -132,7 +132,7 @@ def _advance(solver: DOP853, events: Sequence[_Event], g_prev: list[float],
         t_old = solver.t
         solver.step()
         if solver.status == "failed":
-            raise RuntimeError(f"integration failed at t = {t_old:.6f} s (step size too small)")
+            raise RuntimeError(f"step size collapsed at t = {t_old:.6f} s")
         hits = []
         for i, ev in enumerate(events):
             g_new = ev.g(solver.y)

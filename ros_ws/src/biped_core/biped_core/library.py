@@ -45,6 +45,7 @@ class Gait:
     gains: dict[str, np.ndarray] = field(default_factory=dict)
     closed_loop_eigenvalues: dict[str, list] = field(default_factory=dict)
     design: dict = field(default_factory=dict)
+    sampled: dict = field(default_factory=dict)   # {control_rate, x_star, residual}
 
 
 @dataclass
@@ -78,6 +79,15 @@ class GaitLibrary:
 
     def names(self) -> list[str]:
         return list(self.gaits)
+
+    def reference_points(self, mode: str, control_rate: float) -> dict[str, np.ndarray]:
+        """The state each gait's walk converges to in a simulation mode: x* in continuous
+        time, the stored sampled-loop fixed point for the sampled mode at its control rate
+        (gaits without one for that rate fall back to x*)."""
+        if mode != "sampled":
+            return {}
+        return {n: g.sampled["x_star"] for n, g in self.gaits.items()
+                if g.sampled and abs(g.sampled["control_rate"] - control_rate) < 1e-9}
 
 
 # ---- parsing ----------------------------------------------------------------------------------
@@ -134,6 +144,11 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
     for gname, K in (comp.get("gains") or {}).items():
         gains[str(gname)] = _matrix(K, (NU, NX), f"{cw}.gains.{gname}")
     published = doc.get("published") or {}
+    sampled = dict(comp.get("sampled") or {})
+    if sampled:
+        sampled["x_star"] = _vector(_require(sampled, "x_star", f"{cw}.sampled"), NX,
+                                    f"{cw}.sampled.x_star")
+        sampled["control_rate"] = _number(sampled, "control_rate", f"{cw}.sampled")
     if source == "published":
         _vector(_require(published, "x_minus", f"{where}.published"), NX,
                 f"{where}.published.x_minus")
@@ -151,6 +166,7 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
         gains=gains,
         closed_loop_eigenvalues=dict(comp.get("closed_loop_eigenvalues") or {}),
         design=dict(doc.get("design") or {}),
+        sampled=sampled,
     )
 
 
@@ -231,6 +247,8 @@ def library_document(lib: GaitLibrary) -> dict:
             "eigenvalues_open_loop": g.eigenvalues_open_loop,
             "gains": g.gains, "closed_loop_eigenvalues": g.closed_loop_eigenvalues,
         }
+        if g.sampled:
+            entry["computed"]["sampled"] = g.sampled
         gaits[name] = entry
     transitions = [{"from": t.source, "to": t.target, "xi": t.xi, **t.info}
                    for t in lib.transitions.values()]

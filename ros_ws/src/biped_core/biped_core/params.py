@@ -80,6 +80,7 @@ class Params:
     control: ControlParams
     feedback: FeedbackParams
     transition_delta: float
+    transition_torque_envelope: float
     limits: Limits
     source: str = field(default="", compare=False)
 
@@ -129,8 +130,8 @@ def parse_params(doc: Any, path: str = "<params>") -> Params:
     lim = _section(doc, "limits", path)
     limits = Limits(**{k: _positive(lim, k, f"{path}:limits") for k in
                        ("mu", "torque", "hip_height_min", "step_time_factor")})
-    return Params(robot, control, feedback, _positive(t, "delta", f"{path}:transition"), limits,
-                  source=path)
+    return Params(robot, control, feedback, _positive(t, "delta", f"{path}:transition"),
+                  _positive(t, "torque_envelope", f"{path}:transition"), limits, source=path)
 
 
 def load_params(path: str | Path | None = None) -> Params:

@@ -137,6 +137,40 @@ class FixedPointResult:
     history: tuple[float, ...]
 
 
+def closed_loop_fixed_point(params: Params, x_desired: np.ndarray, settings: StepSettings,
+                            x0: np.ndarray | None = None, tol: float = 1e-12,
+                            max_iter: int = 10, step: float = 1e-6,
+                            workers: int | None = None) -> FixedPointResult:
+    """Fixed point of x -> P(x; x_desired, 0) in a given simulation mode, by Newton.
+
+    A gait's x* is a fixed point of its own continuous-time map; the sampled (zero-order
+    hold) loop has a nearby fixed point of its own, the state the ROS loop converges to.
+    Here the desired final state stays the gait's x*; only the map changes, so I - A is
+    regular and plain Newton converges quadratically.
+    """
+    sim = Simulator.from_params(params)
+    zero = np.zeros(NU)
+    x = np.array(x_desired if x0 is None else x0, dtype=float)
+    r = poincare_map(sim, x, x_desired, zero, settings) - x
+    history = [float(np.linalg.norm(r))]
+    for it in range(1, max_iter + 1):
+        if history[-1] < tol:
+            return FixedPointResult(x, history[-1], it - 1, tuple(history))
+        tasks = []
+        for i in range(NX):
+            e = np.zeros(NX)
+            e[i] = step
+            tasks += [(x + e, x_desired, zero, settings), (x - e, x_desired, zero, settings)]
+        out = evaluate_many(params, tasks, workers)
+        A = np.column_stack([(out[2 * i] - out[2 * i + 1]) / (2 * step) for i in range(NX)])
+        x = x - np.linalg.solve(A - np.eye(NX), r)
+        r = poincare_map(sim, x, x_desired, zero, settings) - x
+        history.append(float(np.linalg.norm(r)))
+    if history[-1] < 1e3 * tol:
+        return FixedPointResult(x, history[-1], max_iter, tuple(history))
+    raise BipedError(f"closed-loop fixed point did not converge: residual history {history}")
+
+
 def periodicity_residual(sim: Simulator, x: np.ndarray, settings: StepSettings) -> np.ndarray:
     """P(x; x, 0) - x: zero when x is the final state of a periodic gait."""
     return poincare_map(sim, x, x, np.zeros(NU), settings) - x

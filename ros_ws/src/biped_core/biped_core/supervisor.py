@@ -81,7 +81,9 @@ class GaitSupervisor:
         self.epsilon = epsilon
         self.convergence_tol = convergence_tol
         self.hop_tolerance = convergence_tol if hop_tolerance is None else hop_tolerance
-        # x* per gait; the sampled loop has its own fixed points (library "x_star_sampled").
+        # The state each gait's walk converges to, the reference of dx in eq. (15): x* in
+        # continuous time; the sampled loop has its own nearby fixed points (the library's
+        # x_star_sampled). The desired final state of the outputs is always the gait's x*.
         self.fixed_points = dict(fixed_points or {})
         self.scheduler = self._scheduler(self.gait, policy)
         self.hops: deque[str] = deque()
@@ -96,7 +98,12 @@ class GaitSupervisor:
 
     # ---- helpers ----------------------------------------------------------------------
     def x_star(self, gait: str) -> np.ndarray:
+        """The reference of dx = x - x* for ``gait`` in this walk's simulation mode."""
         return self.fixed_points.get(gait, self.library.gait(gait).x_star)
+
+    def x_desired(self, gait: str) -> np.ndarray:
+        """The gait's desired final state x^-, the end of its virtual constraints."""
+        return self.library.gait(gait).x_star
 
     def _scheduler(self, gait: str, policy: str) -> GainScheduler:
         g = self.library.gait(gait)
@@ -176,7 +183,7 @@ class GaitSupervisor:
             if self.phase == "converging" and not self.hops and self.converged:
                 self.phase, self.target, self.baseline = "walking", None, None
             beta, n = self.scheduler.beta(dx)
-            plan = StepPlan(k, self.gait, "event", n, beta, self.x_star(self.gait), None, err)
+            plan = StepPlan(k, self.gait, "event", n, beta, self.x_desired(self.gait), None, err)
         self.history.append(plan)
         self.next_step = k + 1
         return plan
@@ -188,16 +195,17 @@ class GaitSupervisor:
             self.first_transition_step = k
         x_dest = self.x_star(dest)
         err_dest = float(np.linalg.norm(x_prev - x_dest))
+        x_goal = self.x_desired(dest)
         self.scheduler = self._scheduler(dest, self.policy)     # Algorithm 1 restarts at n = 1
         if self.baseline is None:
             xi = self.library.transitions[(source, dest)].xi
-            plan = StepPlan(k, dest, "transition", 0, xi.copy(), x_dest,
+            plan = StepPlan(k, dest, "transition", 0, xi.copy(), x_goal,
                             self.library.gait(source).x_plus, err_dest)
         elif self.baseline == "direct":
             beta, n = self.scheduler.beta(x_prev - x_dest)
-            plan = StepPlan(k, dest, "event", n, beta, x_dest, None, err_dest)
+            plan = StepPlan(k, dest, "event", n, beta, x_goal, None, err_dest)
         else:
-            plan = StepPlan(k, dest, "nominal", 0, np.zeros(NU), x_dest,
+            plan = StepPlan(k, dest, "nominal", 0, np.zeros(NU), x_goal,
                             self.library.gait(dest).x_plus, err_dest)
         self.gait = dest
         self.phase = "converging"

@@ -31,6 +31,8 @@ feedback:
 
 transition:
   delta: 1.0e-2               # the delta of eq. (26)
+  torque_envelope: 1.1        # |u| during a transition step <= this x the larger nominal peak
+                              # |u| of the two gaits (a physical constraint of the xi design)
 
 limits:
   mu: 0.7                     # Coulomb friction coefficient of the ground

@@ -1,0 +1,192 @@
+"""``biped reproduce --out DIR``: the paper's numerical results next to ours.
+
+Writes ``reproduction.md`` and ``reproduction.json`` (Table 2, the convergence step counts
+of section 4, the transition rows of Figs. 5-6) and the figures ``fig3_phase_portraits.png``,
+``fig4_torques.png``, ``fig5_transition_phase_portraits.png`` and
+``fig6_transition_torques.png``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from . import analysis
+from .library import GaitLibrary, TransitionParams
+from .model import NQ
+from .params import Params
+from .paths import PAPER_RESULTS_FILE, read_yaml
+from .supervisor import WalkResult
+from .transition import design_xi
+
+JOINTS = ["q3 stance knee", "q4 stance hip pitch", "q5 stance hip roll", "q6 swing hip roll",
+          "q7 swing hip pitch", "q8 swing knee"]
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _trajectory(result: WalkResult, steps: int | None = None):
+    """Concatenated time, states and torques of the first ``steps`` steps."""
+    t, X, U, t0 = [], [], [], 0.0
+    for rec in result.steps[:steps]:
+        t.append(t0 + rec.t)
+        X.append(rec.x)
+        U.append(rec.u)
+        t0 += rec.duration
+    return np.concatenate(t), np.vstack(X), np.vstack(U)
+
+
+def phase_portraits(runs: dict[str, WalkResult], path: Path, title: str,
+                    steps: int | None = None) -> None:
+    """q_i against dq_i for i = 5..8, one curve per run, the initial point as a circle."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8))
+    for ax, i in zip(axes.flat, range(4, 8)):
+        for label, res in runs.items():
+            _, X, _ = _trajectory(res, steps)
+            line, = ax.plot(X[:, i], X[:, NQ + i], lw=0.9, label=label)
+            ax.plot(X[0, i], X[0, NQ + i], "o", mfc="none", color=line.get_color(), ms=8)
+        ax.set_xlabel(f"q{i + 1} [rad]")
+        ax.set_ylabel(f"dq{i + 1}/dt [rad/s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def torque_plot(runs: dict[str, WalkResult], path: Path, title: str, steps: int,
+                first: int = 0) -> None:
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
+    for label, res in runs.items():
+        sub = WalkResult(res.steps[first:first + steps], res.plans[first:first + steps], res.x0,
+                         res.fell)
+        t, _, U = _trajectory(sub)
+        for j, ax in enumerate(axes.T.flat):
+            ax.plot(t, U[:, j], lw=0.9, label=label)
+    for j, ax in enumerate(axes.T.flat):
+        ax.set_ylabel(f"u [N m]\n{JOINTS[j]}")
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _fmt_eigs(pairs) -> str:
+    return ", ".join(f"{re:+.4f}" if abs(im) < 5e-5 else f"{re:+.4f}{im:+.4f}j"
+                     for re, im in pairs)
+
+
+def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dict:
+    say = progress or (lambda m: None)
+    out.mkdir(parents=True, exist_ok=True)
+    paper = read_yaml(PAPER_RESULTS_FILE, "paper results")
+    result: dict = {"paper": paper}
+
+    say("Table 2: gains and closed-loop eigenvalues of gait 1")
+    gains = analysis.gains_report(params, lib, "gait1")
+    result["table2"] = {n: {"paper": paper["table2"].get(n), "ours": gains["eigenvalues"][n],
+                            "spectral_radius": gains["spectral_radius"][n]}
+                        for n in gains["eigenvalues"]}
+
+    say("Section 4: 0.03 rad/s on dq3..dq8, 30 steps per policy")
+    runs, conv = {}, {}
+    for pol in ("K1", "K2", "K3", "K4", "adaptive", "none"):
+        summ, res = analysis.perturbation_experiment(params, lib, "gait1", 0.03, pol, 30,
+                                                     record_dt=1e-3)
+        runs[pol] = res
+        conv[pol] = {"paper": paper["steps_to_converge"].get(pol), "ours":
+                     summ["steps_to_converge"], "peak_torque_first5": summ["peak_torque_first5"],
+                     "fell": summ["fell"], "gain_index_per_step":
+                     summ["gain_index_per_step"][:12]}
+    result["steps_to_converge"] = conv
+    phase_portraits({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig3_phase_portraits.png",
+                    "Fig. 3: gait 1 from 0.03 rad/s on dq3..dq8 (circle: initial state)")
+    torque_plot({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig4_torques.png",
+                "Fig. 4: torques over the first five steps", steps=5)
+
+    say("Section 4: transition gait 2 -> gait 1")
+    trans = {}
+    truns = {}
+    variants = {"transition controller": None, "direct switch": "direct", "naive switch": "naive"}
+    for label, base in variants.items():
+        summ, res = analysis.transition_experiment(params, lib, "gait2", "gait1", baseline=base,
+                                                   record_dt=1e-3)
+        trans[label] = summ
+        truns[label] = res
+    say("transition without the torque bound (eqs. 25-26 alone)")
+    free = design_xi(params, lib.gait("gait2"), lib.gait("gait1"), torque_bound=np.inf)
+    lib_free = replace(lib, transitions={**lib.transitions, ("gait2", "gait1"): TransitionParams(
+        "gait2", "gait1", free.xi, free.summary())})
+    summ, res = analysis.transition_experiment(params, lib_free, "gait2", "gait1", record_dt=1e-3)
+    trans["transition controller, no torque bound"] = summ
+    truns["transition controller, no torque bound"] = res
+    k0 = trans["transition controller"]["request_after_step"]
+    result["transition"] = {
+        label: {"steps_to_converge": s["steps_to_converge"], "peak_torque": s["peak_torque"],
+                "peak_torque_per_joint": s["peak_torque_per_joint"], "fell": s["fell"],
+                "min_normal_force": s["min_normal_force"],
+                "max_friction_ratio": s["max_friction_ratio"]}
+        for label, s in trans.items()}
+    result["transition_xi"] = {"ours": lib.transitions[("gait2", "gait1")].xi.tolist(),
+                               "ours_no_torque_bound": free.xi.tolist(),
+                               "paper": paper["transition"]["xi"]}
+    result["nominal_peak_torque"] = trans["transition controller"]["peak_torque_before_request"]
+    phase_portraits({k: truns[k] for k in ("transition controller", "direct switch")},
+                    out / "fig5_transition_phase_portraits.png",
+                    "Fig. 5: gait 2 -> gait 1 (circle: state at the request)",
+                    steps=None)
+    torque_plot(truns, out / "fig6_transition_torques.png",
+                "Fig. 6: torques from the transition step on (gait 2 -> gait 1)", steps=6,
+                first=k0)
+    (out / "reproduction.json").write_text(json.dumps(analysis.jsonable(result), indent=2))
+    (out / "reproduction.md").write_text(markdown(result))
+    return result
+
+
+def markdown(r: dict) -> str:
+    p = r["paper"]
+    rows = ["| quantity | paper | ours |", "|---|---|---|"]
+    for n, v in r["table2"].items():
+        rows.append(f"| Table 2, {n}: three largest eigenvalues | "
+                    f"{', '.join(f'{e:+.4f}' for e in v['paper'])} | {_fmt_eigs(v['ours'])} |")
+    for n in ("K1", "K4", "adaptive", "K2", "K3", "none"):
+        v = r["steps_to_converge"][n]
+        rows.append(f"| steps to converge (2e-6), {n} | {v['paper'] if v['paper'] else '-'} | "
+                    f"{v['ours'] if v['ours'] else 'none in 30' + (' (fell)' if v['fell'] else '')} |")
+    t = r["transition"]
+    tc = t["transition controller"]
+    rows.append(f"| steps to transit, gait 2 -> gait 1 (from the request) | {p['transition']['steps']}"
+                f" | {tc['steps_to_converge']} |")
+    w = p["transition"]["peak_torque_with"]
+    wo = p["transition"]["peak_torque_without"]
+    for label in ("direct switch", "naive switch"):
+        b = t[label]
+        red = 100.0 * (1.0 - tc["peak_torque"] / b["peak_torque"])
+        rows.append(f"| peak torque with / without transition controller [N m], vs {label} | "
+                    f"{w} / {wo} (-{p['transition']['reduction_percent']} %) | "
+                    f"{tc['peak_torque']:.2f} / {b['peak_torque']:.2f} ({-red:+.0f} %) |")
+    nb = t["transition controller, no torque bound"]
+    rows.append(f"| peak torque, transition controller of eqs. (25)-(26) without a torque bound "
+                f"[N m] | {w} | {nb['peak_torque']:.2f} |")
+    rows.append(f"| nominal peak torque of gait 2 [N m] | - | {r['nominal_peak_torque']:.2f} |")
+    for label, b in t.items():
+        rows.append(f"| {label}: max friction ratio / min normal force [N] | - | "
+                    f"{b['max_friction_ratio']:.3f} / {b['min_normal_force']:.1f} |")
+    xi = r["transition_xi"]
+    rows.append("| xi, gait 2 -> gait 1 | " + ", ".join(f"{v:+.4f}" for v in xi["paper"]) + " | "
+                + ", ".join(f"{v:+.4f}" for v in xi["ours"]) + " |")
+    return "\n".join(rows) + "\n"

@@ -1,0 +1,67 @@
+"""The transition controller (paper section 3.3) and the gait-transition sequencing."""
+import numpy as np
+import pytest
+
+from biped_core.analysis import transition_experiment
+from biped_core.hybrid import Simulator, StepSettings
+from biped_core.transition import design_xi, transition_margins, transition_step
+
+
+@pytest.fixture(scope="module")
+def runs(params, library):
+    return {b: transition_experiment(params, library, "gait2", "gait1", baseline=b, record_dt=1e-3)
+            for b in (None, "direct", "naive")}
+
+
+@pytest.mark.parametrize("pair", [("gait2", "gait1"), ("gait1", "gait2")])
+def test_library_xi_meets_every_constraint(params, library, pair):
+    src, dst = (library.gait(n) for n in pair)
+    xi = library.transition(*pair).xi
+    sim = Simulator.from_params(params)
+    ts = transition_step(sim, src, dst, xi, StepSettings(record_dt=1e-3))
+    assert ts.final_state_error < params.transition_delta            # eq. (26)
+    m = transition_margins(ts, params.limits.mu, params.transition_delta)
+    names = ["(26)", "normal force", "friction", "swing foot above ground", "theta_dot",
+             "lift-off", "impact"]
+    for name, v in zip(names, m):
+        assert v > 0, name
+    assert ts.step.impacted and ts.step.fall is None
+
+
+def test_transition_converges_to_gait1_within_physical_limits(runs, params):
+    summ, res = runs[None]
+    assert summ["fell"] is None
+    assert summ["steps_to_converge"] is not None
+    assert "transition" in summ["mode_per_step"]
+    k0 = summ["request_after_step"]
+    for rec in res.steps[k0:]:
+        assert rec.min_normal_force > 0
+        assert rec.max_friction_ratio <= params.limits.mu
+        assert rec.min_interior_swing_height > 0
+        assert rec.impact.liftoff_velocity > 0
+    assert summ["error_per_step"][-1] < 2e-6
+
+
+def test_transition_peak_torque_is_no_higher_than_the_direct_switch(runs):
+    assert runs[None][0]["peak_torque"] <= runs["direct"][0]["peak_torque"]
+    assert runs[None][0]["peak_torque"] <= runs["naive"][0]["peak_torque"]
+
+
+def test_baselines_are_what_they_say(runs):
+    direct = runs["direct"][0]
+    naive = runs["naive"][0]
+    k0 = direct["request_after_step"]
+    assert direct["mode_per_step"][k0] == "event" and direct["gait_per_step"][k0] == "gait1"
+    assert direct["gain_index_per_step"][k0] == 1                    # Algorithm 1 restarts
+    assert naive["mode_per_step"][k0] == "nominal"
+    for s in (direct, naive):
+        assert "transition" not in s["mode_per_step"]
+
+
+def test_transition_is_deterministic(params, library, runs):
+    again, _ = transition_experiment(params, library, "gait2", "gait1", record_dt=1e-3)
+    assert again["error_per_step"] == runs[None][0]["error_per_step"]
+    src, dst = library.gait("gait2"), library.gait("gait1")
+    a = design_xi(params, src, dst, maxiter=30)
+    b = design_xi(params, src, dst, maxiter=30)
+    assert np.array_equal(a.xi, b.xi) and a.evaluations == b.evaluations
