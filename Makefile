@@ -16,13 +16,15 @@ WS_SOURCES := $(shell find ros_ws/src $(NODE_PKGS) -type f \
 
 setup: $(STAMP_VENV) $(STAMP_WS)
 
-$(STAMP_VENV): requirements.txt tools/fix_ros_cmake_paths.py ros_ws/src/biped_core/setup.py
+$(STAMP_VENV): requirements.txt tools/fix_ros_cmake_paths.py ros_ws/src/biped_core/setup.py \
+		ros_ws/src/biped_bringup/setup.py
 	@command -v $(PYTHON) >/dev/null || { echo "make: $(PYTHON) is required (the ROS wheels are cp311)"; exit 1; }
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	_ROS_WHEELS_BOOTSTRAP_COMPLETE=1 $(VENV)/bin/python tools/fix_ros_cmake_paths.py
 	_ROS_WHEELS_BOOTSTRAP_COMPLETE=1 $(VENV)/bin/python -m pip install --quiet --no-deps \
-		--no-build-isolation --use-pep517 --disable-pip-version-check -e ros_ws/src/biped_core
+		--no-build-isolation --use-pep517 --disable-pip-version-check \
+		-e ros_ws/src/biped_core -e ros_ws/src/biped_bringup
 	@touch $@
 
 $(STAMP_WS): $(STAMP_VENV) $(WS_SOURCES)

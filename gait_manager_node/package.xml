@@ -10,6 +10,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>biped_interfaces</exec_depend>
   <exec_depend>biped_core</exec_depend>
+  <exec_depend>biped_bringup</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -1,5 +1,101 @@
+"""controller_node: the virtual-constraint feedback of the step the gait manager names.
+
+Answers every HybridState with the TorqueCommand of eq. (11) (event-based output, eq. 12)
+or eq. (22) (transition output, eq. 23), computed by biped_core.control. The output of a
+step is built on its first tick, from the step's actual x+ and its StepCommand; a step's
+first tick is answered only once its StepCommand has arrived.
+"""
+from __future__ import annotations
+
 import sys
 
+try:
+    import numpy as np
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.node import Node
 
-def main() -> None:
-    sys.exit("controller_node: not implemented yet")
+    from biped_bringup import topics as T
+    from biped_bringup.nodeutil import run_node
+    from biped_core.control import Controller, Output
+    from biped_core.errors import BipedError
+    from biped_core.model import BipedModel
+    from biped_core.params import load_params
+    from biped_interfaces.msg import TorqueCommand
+except ImportError as exc:                           # pragma: no cover - a user's set-up error
+    sys.exit(f"controller_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
+             f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
+             f"start the system with `biped-ros launch`.")
+
+
+class ControllerNode(Node):
+    def __init__(self):
+        super().__init__(T.CONTROLLER_NODE)
+        params_file = self.declare_parameter(
+            "params_file", "", ParameterDescriptor(
+                description="robot parameter file ('' = shipped robot.yaml)")).value
+        params = load_params(params_file or None)
+        self.controller = Controller(BipedModel(params.robot), params.control)
+        self.plans: dict = {}
+        self.outputs: dict[int, Output] = {}
+        self.pending = None
+        self.pub = self.create_publisher(TorqueCommand, T.TORQUE.name, T.TORQUE.qos)
+        self.create_subscription(T.STATE.msg_class, T.STATE.name, self.on_state, T.STATE.qos)
+        self.create_subscription(T.STEP_COMMAND.msg_class, T.STEP_COMMAND.name,
+                                 self.on_step_command, T.STEP_COMMAND.qos)
+
+    def on_step_command(self, msg) -> None:
+        try:
+            plan = T.msg_to_plan(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"rejected StepCommand for step {msg.step_index}: {exc}")
+            return
+        if not (T.finite(plan.amplitude) and T.finite(plan.x_desired)):
+            self.get_logger().error(f"rejected StepCommand for step {plan.step}: NaN values")
+            return
+        # Keyed by step and by the stamp of the impact that starts it (= the stamp of the
+        # step's first tick), so a command of an earlier run is never used after a reset.
+        self.plans[plan.step] = (T.stamp_ns(msg.header.stamp), plan)
+        self.outputs.pop(plan.step, None)
+        for old in [k for k in self.plans if k < plan.step - 2]:
+            self.plans.pop(old)
+            self.outputs.pop(old, None)
+        if self.pending is not None and self.pending.step_index == plan.step and \
+                T.stamp_ns(self.pending.header.stamp) == self.plans[plan.step][0]:
+            pending, self.pending = self.pending, None
+            self.on_state(pending)
+
+    def on_state(self, msg) -> None:
+        x = T.state_vector(msg)
+        if not T.finite(x):
+            self.get_logger().error(f"rejected HybridState at step {msg.step_index}: NaN state")
+            return
+        step = int(msg.step_index)
+        out = self.outputs.get(step) if not msg.step_start else None
+        if out is None:
+            stamp, plan = self.plans.get(step, (None, None))
+            if plan is None or (msg.step_start and stamp != T.stamp_ns(msg.header.stamp)):
+                self.pending = msg          # answered once this step's StepCommand arrives
+                return
+            if not msg.step_start:
+                self.get_logger().warning(f"step {step}: first tick missed; the output starts "
+                                          f"from the current state")
+            out = self.outputs[step] = plan.output(x)
+        try:
+            u = self.controller.torque(out, x)
+        except np.linalg.LinAlgError as exc:
+            self.get_logger().error(f"step {step}: no torque: {exc}")
+            return
+        if not T.finite(u):
+            self.get_logger().error(f"step {step}: the control law gave a non-finite torque")
+            return
+        cmd = TorqueCommand(step_index=step, effort=u)
+        cmd.header.stamp = msg.header.stamp
+        self.pub.publish(cmd)
+
+
+def main(args=None) -> None:
+    run_node(ControllerNode, "controller_node", args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,5 +1,156 @@
+"""gait_manager_node: the gait library, Algorithm 1 at every impact, transition sequencing.
+
+At each ImpactEvent (x^-_k) it asks the core's GaitSupervisor for the plan of step k + 1
+(event-based beta from the gain policy, or a transition step) and publishes it as a
+StepCommand, then a GaitStatus. Requests come through ~/transition_to_gait,
+~/set_gain_policy and ~/list_gaits; a rejected request changes nothing.
+"""
+from __future__ import annotations
+
 import sys
 
+try:
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.node import Node
 
-def main() -> None:
-    sys.exit("gait_manager_node: not implemented yet")
+    from biped_bringup import topics as T
+    from biped_bringup.nodeutil import run_node
+    from biped_core.errors import BipedError
+    from biped_core.gains import check_policy
+    from biped_core.library import load_library
+    from biped_core.params import load_params
+    from biped_core.supervisor import GaitSupervisor
+    from biped_interfaces.msg import GaitStatus, StepCommand
+    from biped_interfaces.srv import ListGaits, SetGainPolicy, TransitionToGait
+except ImportError as exc:                           # pragma: no cover - a user's set-up error
+    sys.exit(f"gait_manager_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
+             f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
+             f"start the system with `biped-ros launch`.")
+
+
+class GaitManagerNode(Node):
+    def __init__(self):
+        super().__init__(T.MANAGER_NODE)
+
+        def param(name, default, text):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=text)).value
+        params_file = param("params_file", "", "robot parameter file ('' = shipped robot.yaml)")
+        library_file = param("library_file", "", "gait library ('' = shipped library)")
+        self.policy = param("gain_policy", "adaptive", "adaptive, K1..K4 or none")
+        rate = param("control_rate", 0.0, "the simulator's tick rate [Hz] (0: the parameter "
+                                          "file's); selects the sampled-loop fixed points")
+        self.hop_tolerance = param("hop_tolerance", 0.0, "||dx|| at which a transition step "
+                                   "may start (0: the convergence tolerance)")
+        self.params = load_params(params_file or None)
+        self.library = load_library(library_file or None)
+        self.references = self.library.reference_points(
+            "sampled", rate or self.params.control.control_rate)
+        for gait in self.library.gaits.values():
+            check_policy(self.policy, list(gait.gains))
+        self.supervisor: GaitSupervisor | None = None
+        self.last_impact: tuple[int, int] | None = None
+        self.step_index = 0
+        self.pub_cmd = self.create_publisher(StepCommand, T.STEP_COMMAND.name, T.STEP_COMMAND.qos)
+        self.pub_status = self.create_publisher(GaitStatus, T.GAIT_STATUS.name,
+                                                T.GAIT_STATUS.qos)
+        self.create_subscription(T.IMPACT.msg_class, T.IMPACT.name, self.on_impact, T.IMPACT.qos)
+        self.create_service(TransitionToGait, "~/transition_to_gait", self.on_transition)
+        self.create_service(ListGaits, "~/list_gaits", self.on_list)
+        self.create_service(SetGainPolicy, "~/set_gain_policy", self.on_policy)
+
+    def new_supervisor(self, gait: str) -> GaitSupervisor:
+        fb = self.params.feedback
+        return GaitSupervisor(self.library, gait, self.policy, fb.algorithm_epsilon,
+                              fb.convergence_tol, hop_tolerance=self.hop_tolerance or None,
+                              fixed_points=self.references)
+
+    def on_impact(self, msg) -> None:
+        key = (T.stamp_ns(msg.header.stamp), int(msg.step_index))
+        if self.last_impact is not None and key <= self.last_impact:
+            return                                       # a repeat (transient local)
+        if msg.step_index == 0 or self.supervisor is None:
+            try:
+                self.supervisor = self.new_supervisor(msg.gait)
+            except BipedError as exc:
+                self.get_logger().error(f"cannot plan for gait {msg.gait!r}: {exc}")
+                return
+            self.supervisor.next_step = int(msg.step_index) + 1
+        elif msg.step_index + 1 != self.supervisor.next_step:
+            self.get_logger().warning(f"impact of step {msg.step_index} out of order "
+                                      f"(expected {self.supervisor.next_step - 1})")
+            return
+        self.last_impact = key
+        try:
+            plan = self.supervisor.plan_step(list(msg.pre_impact_state))
+        except BipedError as exc:
+            self.get_logger().error(f"step {msg.step_index + 1}: {exc}")
+            return
+        cmd = StepCommand()
+        T.plan_to_msg(plan, cmd)
+        cmd.header.stamp = msg.header.stamp
+        self.step_index = plan.step
+        self.pub_cmd.publish(cmd)
+        self.publish_status(msg.header.stamp)
+
+    def publish_status(self, stamp=None) -> None:
+        if self.supervisor is None:
+            return
+        s = self.supervisor.status()
+        msg = GaitStatus(step_index=self.supervisor.next_step, current_gait=s["gait"],
+                         target_gait=s["target"], phase=T.PHASE_TO_MSG[s["phase"]],
+                         plan=s["hops"], gain_policy=s["policy"], gain_index=s["gain_index"],
+                         error_norm=s["error_norm"], converged=s["converged"])
+        if stamp is not None:
+            msg.header.stamp = stamp
+        self.pub_status.publish(msg)
+
+    def on_transition(self, req, resp):
+        if self.supervisor is None:
+            resp.accepted, resp.message = False, "no walk under way (the simulator has not started)"
+            return resp
+        r = self.supervisor.request_transition(req.target_gait, req.use_transition_controller,
+                                               req.baseline or "direct")
+        resp.accepted, resp.message = r.accepted, r.message
+        if r.accepted:
+            resp.first_step = max(r.first_step, 0)
+            resp.plan = r.path
+            resp.xi = [float(v) for xi in r.xi for v in xi]
+            self.get_logger().info(f"transition to {req.target_gait} accepted: path {r.path}")
+            self.publish_status()
+        else:
+            self.get_logger().warning(f"transition to {req.target_gait!r} rejected: {r.message}")
+        return resp
+
+    def on_list(self, _req, resp):
+        gaits = list(self.library.gaits.values())
+        resp.names = [g.name for g in gaits]
+        resp.sources = [g.source for g in gaits]
+        resp.step_lengths = [g.step_length for g in gaits]
+        resp.speeds = [g.speed for g in gaits]
+        resp.step_durations = [g.step_duration for g in gaits]
+        resp.transitions = [f"{a}->{b}" for a, b in self.library.transitions]
+        resp.current_gait = self.supervisor.gait if self.supervisor else ""
+        return resp
+
+    def on_policy(self, req, resp):
+        try:
+            for gait in self.library.gaits.values():
+                check_policy(req.policy, list(gait.gains))
+            if self.supervisor is not None:
+                self.supervisor.set_policy(req.policy)
+        except BipedError as exc:
+            resp.accepted, resp.message = False, str(exc)
+            return resp
+        self.policy = req.policy
+        resp.accepted, resp.message = True, f"gain policy {req.policy} from the next step"
+        self.publish_status()
+        return resp
+
+
+def main(args=None) -> None:
+    run_node(GaitManagerNode, "gait_manager_node", args)
+
+
+if __name__ == "__main__":
+    main()

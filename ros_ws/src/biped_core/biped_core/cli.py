@@ -167,6 +167,19 @@ def cmd_reproduce(args) -> None:
     print(f"figures and tables in {out}/")
 
 
+def cmd_report(args) -> None:
+    from .report import build_report, format_table
+    summary = build_report(args.log, args.out)
+    if args.json:
+        print(json.dumps(analysis.jsonable({k: v for k, v in summary.items()
+                                            if k != "steps_table"}), indent=2))
+    else:
+        print(format_table(summary["steps_table"]))
+        if not summary["complete"]:
+            print("note: the log was cut short; read up to its last complete chunk")
+        print(f"report in {args.out}/")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="biped", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -241,6 +254,12 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("report", help="a run's report from its MCAP log alone")
+    p.add_argument("log")
+    p.add_argument("--out", required=True)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("bench", help="benchmarks, printed as JSON")
     p.add_argument("--params")

@@ -108,6 +108,9 @@ class Controller:
         The two unactuated rows of eq. (1), D[0:2] ddq = -H[0:2], do not involve u; with the
         six output equations J_y ddq = -kp y - kd dy + h'' dtheta^2 they fix ddq (8 x 8).
         """
+        return self._solve(output, x)[0]
+
+    def _solve(self, output: Output, x: np.ndarray):
         dq = x[NQ:]
         th = -x[0] - 0.5 * x[2]
         dth = -dq[0] - 0.5 * dq[2]
@@ -126,12 +129,11 @@ class Controller:
         _, _, ddq, info = dgesv(m, r)
         if info != 0:
             raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
-        return ddq
+        return ddq, D, H
 
     def closed_loop(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, ddq) of the closed loop at state x; u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
-        ddq = self.acceleration(output, x)
-        D, H = self.model.dynamics_terms(x[:NQ], x[NQ:])
+        ddq, D, H = self._solve(output, x)
         return D[2:] @ ddq + H[2:], ddq
 
     def torque(self, output: Output, x: np.ndarray) -> np.ndarray:

@@ -6,7 +6,10 @@ Two modes share the event logic:
   (8th order, tolerances <= 1e-9); used for analysis (Poincare maps, design).
 * ``sampled``: the torque is computed at the control rate from the sampled state and
   held (zero-order hold) while the plant integrates; exactly what the ROS loop does,
-  tick by tick, through ``integrate_interval``.
+  tick by tick, through ``integrate_interval``. Within a 1 ms interval under constant
+  torque the plant is smooth and slow next to the step size: scipy's RK45 (Dormand-Prince
+  5(4)) takes it in one step of 7 evaluations with a local error near 1e-11, half the work
+  of DOP853, which matters at 1 kHz in the ROS loop.
 
 The step ends at the switching surface S = {z_sw = 0, x_sw > 0, foot moving down}. The
 crossing while the foot leaves the ground behind the stance foot (x_sw < 0) is masked by
@@ -22,12 +25,14 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.integrate import DOP853
+import pinocchio as pin
+from scipy.integrate import DOP853, RK45
 from scipy.optimize import brentq
 
 from .control import Controller, Output
 from .errors import InputError
-from .model import NQ, NU, BipedModel, ImpactResult, as_state, theta, theta_dot
+from .model import (NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state, theta,
+                    theta_dot)
 from .params import Params
 
 MODES = ("continuous", "sampled")
@@ -125,7 +130,7 @@ class _Event:
         self.name, self.g = name, g
 
 
-def _advance(solver: DOP853, events: Sequence[_Event], g_prev: list[float],
+def _advance(solver, events: Sequence[_Event], g_prev: list[float],
              on_step: Callable[[float, np.ndarray], None] | None):
     """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
     while solver.status == "running":
@@ -161,6 +166,7 @@ class Simulator:
         self.model = model
         self.controller = controller
         self.rhs_evals = 0
+        self._event_cache: dict = {}
 
     @classmethod
     def from_params(cls, params: Params) -> "Simulator":
@@ -177,15 +183,24 @@ class Simulator:
         return rhs
 
     def plant_rhs(self, u: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
-        model = self.model
+        """The open-loop plant (eq. 2) under a constant torque u."""
+        ss, data = self.model.ss, self.model.ss_data
+        tau = np.concatenate(([0.0, 0.0], u))           # B u, constant over the interval
 
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            return np.concatenate((x[NQ:], model.forward_dynamics(x[:NQ], x[NQ:], u)))
+            return np.concatenate((x[NQ:], pin.aba(ss, data, x[:NQ], x[NQ:], tau)))
         return rhs
 
     # ---- events ----------------------------------------------------------------------
     def _events(self, settings: StepSettings) -> list[_Event]:
+        key = (settings.hip_height_min, settings.theta_stop, settings.impact)
+        cached = self._event_cache.get(key)
+        if cached is None:
+            cached = self._event_cache[key] = self._make_events(settings)
+        return cached
+
+    def _make_events(self, settings: StepSettings) -> list[_Event]:
         model = self.model
 
         def ground(x: np.ndarray) -> float:
@@ -215,8 +230,8 @@ class Simulator:
         # A state already past an event (e.g. a fall at the previous tick) is not re-detected.
         g_prev = [g if g > 0 else np.inf for g in g_prev]
         t1 = t0 + dt
-        solver = DOP853(self.plant_rhs(u), t0, x, t1, rtol=settings.rtol,
-                        atol=settings.atol, first_step=t1 - t0)
+        solver = RK45(self.plant_rhs(u), t0, x, t1, rtol=settings.rtol,
+                      atol=settings.atol, first_step=t1 - t0)
         hit = _advance(solver, events, g_prev, None)
         if hit is None:
             return solver.t, solver.y.copy(), None
@@ -242,20 +257,25 @@ class Simulator:
             # size): the robot is falling. Keep what was integrated and say why.
             end = ts[-1], xs[-1], f"integration failed: {exc}"
             if us is not None:
-                del xs[len(us):]
-                ts[:] = ts[:len(xs)]
-                us.append(us[-1] if us else np.zeros(NU))
-        t_end, x_end, reason = end
+                del us[len(xs):]
+                us += [us[-1] if us else np.zeros(NU)] * (len(xs) - len(us))
+        return self.make_record(x_plus, ts, xs, us, end[2], output, self.rhs_evals - evals0)
+
+    def make_record(self, x_plus: np.ndarray, ts, xs, us, reason: str | None,
+                    output: Output | None, rhs_evals: int = 0) -> StepRecord:
+        """A StepRecord from the states on a grid (and, in the sampled mode, the torque held
+        from each of them); ``reason`` is "impact", "theta_stop" or why the step fell."""
         impacted = reason == "impact"
         fall = None if impacted or reason == "theta_stop" else reason
-        t = np.asarray(ts)
-        X = np.asarray(xs)
+        t = np.asarray(ts, dtype=float)
+        X = np.asarray(xs, dtype=float)
+        if us is not None and len(us) != len(X):
+            raise ValueError(f"{len(us)} torques for {len(X)} states")
         U, grf = self._loads(output, X, us)
         zsw = np.array([self.model.swing_foot(xi[:NQ])[2] for xi in X])
-        rec = StepRecord(x_plus=x_plus, x_minus=x_end, duration=t_end, impacted=impacted,
-                         fall=fall, t=t, x=X, u=U, grf=grf, z_sw=zsw,
-                         rhs_evals=self.rhs_evals - evals0, output=output)
-        return rec
+        return StepRecord(x_plus=np.asarray(x_plus, dtype=float), x_minus=X[-1].copy(),
+                          duration=float(t[-1]), impacted=impacted, fall=fall, t=t, x=X, u=U,
+                          grf=grf, z_sw=zsw, rhs_evals=rhs_evals, output=output)
 
     def _continuous(self, x_plus, output, settings, ts, xs):
         events = self._events(settings)
@@ -314,8 +334,120 @@ class Simulator:
             if us is None:
                 ui, ddq = self.controller.closed_loop(output, xi)
             else:
-                ui = us[min(i, len(us) - 1)]   # the held torque acting on the interval from xi
+                ui = us[i]                     # the held torque acting on the interval from xi
                 ddq = self.model.forward_dynamics(xi[:NQ], xi[NQ:], ui)
             U[i] = ui
             grf[i] = self.model.ground_reaction(xi[:NQ], xi[NQ:], ddq)
         return U, grf
+
+
+def check_torque(u, limit: float) -> np.ndarray:
+    """``u`` as 6 finite torques within +-limit [N m], or InputError saying what is wrong."""
+    u = as_state(u, "torque command", NU)
+    worst = int(np.argmax(np.abs(u)))
+    if abs(u[worst]) > limit:
+        raise InputError(f"torque command out of range: |u[{worst}]| = {abs(u[worst]):.3f} N m "
+                         f"> {limit:g} N m")
+    return u
+
+
+@dataclass
+class TickResult:
+    """What one zero-order-hold tick of the plant did."""
+
+    event: str | None = None                  # None, "impact" or "fall"
+    reason: str = ""
+    record: StepRecord | None = None          # the step that just ended
+    impact: ImpactResult | None = None        # its impact (event == "impact")
+    violations: list[str] = field(default_factory=list)
+
+
+class Plant:
+    """The simulated robot, advanced one tick at a time under a torque held from outside.
+
+    This is the ROS simulator's plant: each tick integrates [t, t + 1/rate] under the held
+    torque with the same ``integrate_interval`` as the offline sampled mode, on the same
+    tick grid (restarted at every impact), so both give identical states.
+    """
+
+    def __init__(self, sim: Simulator, settings: StepSettings, params: Params):
+        if settings.mode != "sampled":
+            raise InputError("the plant runs in the sampled mode")
+        self.sim = sim
+        self.settings = settings
+        self.dt = 1.0 / settings.control_rate
+        self.mu = params.limits.mu
+        self.torque_limit = params.limits.torque
+        self.time = 0.0                 # simulation time, monotonic across resets [s]
+        self.step = 0
+        self.stance = STANCE_RIGHT
+        self.x: np.ndarray | None = None
+        self._tick = 0
+        self._step_start = 0.0
+        self._ts: list[float] = []
+        self._xs: list[np.ndarray] = []
+        self._us: list[np.ndarray] = []
+
+    @property
+    def step_time(self) -> float:
+        return self._tick * self.dt
+
+    def reset(self, x_minus0) -> ImpactResult:
+        """Start step 1 at Delta(x^-_0); the initial state counts as the impact of step 0."""
+        impact = self.sim.model.impact(as_state(x_minus0, "initial state"))
+        self._start_step(impact.x_plus, 1, STANCE_RIGHT)
+        return impact
+
+    def _start_step(self, x_plus: np.ndarray, step: int, stance: int) -> None:
+        self.x = x_plus.copy()
+        self.step = step
+        self.stance = stance
+        self._tick = 0
+        self._step_start = self.time
+        self._ts, self._xs, self._us = [], [], []
+
+    def push(self, impulse_model) -> None:
+        """An impulse on the torso (model axes) applied to the current state."""
+        self.x = self.sim.model.push(self.x, impulse_model)
+
+    def tick(self, u) -> TickResult:
+        """Hold ``u`` for one tick; detect the impact, a fall or a constraint violation."""
+        u = check_torque(u, self.torque_limit)
+        model = self.sim.model
+        x0 = self.x
+        ddq = model.forward_dynamics(x0[:NQ], x0[NQ:], u)
+        grf = model.ground_reaction(x0[:NQ], x0[NQ:], ddq)
+        res = TickResult()
+        if grf[2] <= 0.0:
+            res.violations.append(f"normal force {grf[2]:.2f} N <= 0 at step {self.step}, "
+                                  f"t = {self.time:.4f} s (the stance foot would lift off)")
+        elif np.hypot(grf[0], grf[1]) > self.mu * grf[2]:
+            res.violations.append(f"friction ratio {np.hypot(grf[0], grf[1]) / grf[2]:.3f} > "
+                                  f"mu = {self.mu:g} at step {self.step}, t = {self.time:.4f} s "
+                                  f"(the stance foot would slip)")
+        self._ts.append(self.step_time)
+        self._xs.append(x0.copy())
+        self._us.append(u)
+        try:
+            t_end, x_end, event = self.sim.integrate_interval(x0, u, self.dt, self.settings,
+                                                              t0=self._tick * self.dt)
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            t_end, x_end, event = self.step_time, x0, f"integration failed: {exc}"
+        self._tick += 1
+        self.time = self._step_start + t_end
+        self.x = x_end
+        if event is None and t_end >= self.settings.t_max:
+            event = f"no impact within {self.settings.t_max:.3f} s"
+        if event is None:
+            return res
+        self._ts.append(t_end)
+        self._xs.append(x_end.copy())
+        self._us.append(u)
+        res.record = self.sim.make_record(self._xs[0], self._ts, self._xs, self._us, event, None)
+        if event == "impact":
+            res.event = "impact"
+            res.impact = model.impact(x_end)
+            self._start_step(res.impact.x_plus, self.step + 1, 1 - self.stance)
+        else:
+            res.event, res.reason = "fall", f"step {self.step}: {event}"
+        return res

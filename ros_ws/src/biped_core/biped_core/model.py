@@ -28,6 +28,11 @@ PHASE_ROW = np.array([-1.0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # theta = -q1 
 SWAP_ACTUATED = np.arange(7, 1, -1)   # new [q3..q8] = old [q8, q7, ..., q3] (indices 7..2)
 
 POINT_MASSES = ("shin_st", "thigh_st", "torso", "thigh_sw", "shin_sw")
+STANCE_RIGHT, STANCE_LEFT = 0, 1
+# Physical joints of /joint_states, and which model coordinate drives each, by stance leg.
+PHYSICAL_JOINTS = ("right_hip_roll", "right_hip_pitch", "right_knee", "left_hip_roll",
+                   "left_hip_pitch", "left_knee", "stance_foot_pitch", "stance_foot_roll")
+_PHYSICAL_INDEX = {STANCE_RIGHT: (4, 3, 2, 5, 6, 7, 0, 1), STANCE_LEFT: (5, 6, 7, 4, 3, 2, 0, 1)}
 JOINT_NAMES = ("q1_stance_pitch", "q2_stance_roll", "q3_stance_knee", "q4_stance_hip_pitch",
                "q5_stance_hip_roll", "q6_swing_hip_roll", "q7_swing_hip_pitch", "q8_swing_knee")
 
@@ -52,6 +57,28 @@ def as_state(x, name: str = "state", size: int = NX) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: contains NaN or infinite values")
     return arr
+
+
+def physical_joints(q: np.ndarray, dq: np.ndarray, u: np.ndarray | None, stance: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and efforts of ``PHYSICAL_JOINTS`` from the model state.
+
+    The model state is always in the right-stance convention (swing hip at +W); with the
+    left leg in stance it is the mirror image (eq. 6), so the physical roll angles are the
+    model's with the sign of Pi. Feet carry no actuator: their effort is 0.
+    """
+    if stance not in _PHYSICAL_INDEX:
+        raise InputError(f"stance leg must be {STANCE_RIGHT} (right) or {STANCE_LEFT} (left)")
+    sign = np.diag(PI) if stance == STANCE_LEFT else np.ones(NQ)
+    idx = list(_PHYSICAL_INDEX[stance])
+    effort = np.zeros(NQ) if u is None else np.concatenate([[0.0, 0.0], u]) * sign
+    return (q * sign)[idx], (dq * sign)[idx], effort[idx]
+
+
+def to_model_axes(v: np.ndarray, stance: int) -> np.ndarray:
+    """A world vector in the model's axes: with the left leg in stance, y is mirrored."""
+    v = np.asarray(v, dtype=float)
+    return v * np.array([1.0, -1.0, 1.0]) if stance == STANCE_LEFT else v.copy()
 
 
 def shin_angles(R: np.ndarray) -> tuple[float, float, float]:
@@ -201,6 +228,17 @@ class BipedModel:
         pin.centerOfMass(self.ss, self.ss_data, q, dq, ddq)
         acc = self.ss_data.acom[0]
         return self.params.total_mass * (acc + np.array([0.0, 0.0, self.params.g]))
+
+    def push(self, x: np.ndarray, impulse: np.ndarray) -> np.ndarray:
+        """State after an impulsive force ``impulse`` [N s] (world axes) on the torso mass:
+        D (dq+ - dq-) = J_torso' impulse, the stance foot staying on the ground."""
+        x = as_state(x)
+        p = as_state(impulse, "impulse", 3)
+        q = x[:NQ]
+        J = pin.computeFrameJacobian(self.ss, self.ss_data, q, self._frame["torso"],
+                                     pin.LOCAL_WORLD_ALIGNED)[:3]
+        dq = x[NQ:] + np.linalg.solve(self.mass_matrix(q), J.T @ p)
+        return np.concatenate([q, dq])
 
     def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> float:
         return float(0.5 * dq @ self.mass_matrix(q) @ dq)

@@ -1,0 +1,16 @@
+# Parameters of biped_sim_node (ros2 run biped_sim_node biped_sim_node --ros-args --params-file ...)
+biped_sim_node:
+  ros__parameters:
+    params_file: ""            # robot parameter file ("" = the shipped robot.yaml)
+    library_file: ""           # gait library ("" = the shipped library)
+    gait: gait2                # gait to start on
+    velocity_perturbation: [0.0]   # 6 values (dq3..dq8) or 8 (dq1..dq8) added at the start; [0.0]: none
+    autostart: true            # start walking at once (the launcher starts it through ~/reset)
+    realtime: false            # false: lockstep with the controller; true: paced by the wall clock
+    lockstep_timeout: 5.0      # [s] wall time to wait for a torque command
+    max_steps: 0               # stop after this many steps (0: no limit)
+    breakpoints: [0]           # pause before publishing these impacts, until ~/resume (0: none)
+    joint_state_every: 10      # publish /joint_states every n ticks
+    clock_every: 10            # publish /clock every n ticks (and at every step start)
+    stop_on_violation: false   # stop at a normal-force or friction-cone violation
+    control_rate: 0.0          # [Hz] tick rate (0: control_rate of the parameter file)

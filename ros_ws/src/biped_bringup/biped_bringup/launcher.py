@@ -1,0 +1,255 @@
+"""Starting the system without the ROS command line: the three nodes and the recorder as
+child processes on one ROS domain with localhost discovery, a client node that waits for
+them, runs a scenario through their services, and stops them all cleanly.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from ament_index_python.packages import get_package_share_directory
+from rclpy.node import Node
+
+from biped_bringup import topics as T
+from biped_bringup.scenario import Scenario
+from biped_core.errors import BipedError
+from biped_interfaces.msg import SimStatus
+from biped_interfaces.srv import (ApplyPush, ListGaits, ResetSimulation, SetGainPolicy,
+                                  TransitionToGait)
+from std_srvs.srv import Trigger
+
+NODES = {  # name -> (python module, package holding config/<name>.yaml)
+    T.SIM_NODE: ("biped_sim_node.node", "biped_sim_node"),
+    T.CONTROLLER_NODE: ("controller_node.node", "controller_node"),
+    T.MANAGER_NODE: ("gait_manager_node.node", "gait_manager_node"),
+    T.RECORDER_NODE: ("biped_bringup.recorder", "biped_bringup"),
+}
+STATUS_NAMES = {v: k for k, v in vars(SimStatus).items() if k.isupper() and isinstance(v, int)}
+
+
+def ros_env(domain_id: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # Publish from the calling thread: one thread hand-off less per message, about 75 us
+    # less per lockstep round trip on this machine.
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    return env
+
+
+def _param_args(values: dict) -> list[str]:
+    out = []
+    for k, v in values.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ", ".join(str(float(x)) if isinstance(x, float) else str(x) for x in v) + "]"
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+@dataclass
+class System:
+    """The child processes of one run."""
+
+    out_dir: Path
+    domain_id: int
+    overrides: dict[str, dict] = field(default_factory=dict)
+    record: bool = True
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    @property
+    def log_path(self) -> Path:
+        return self.out_dir / "run.mcap"
+
+    def start(self) -> None:
+        (self.out_dir / "logs").mkdir(parents=True, exist_ok=True)
+        env = ros_env(self.domain_id)
+        names = [n for n in NODES if self.record or n != T.RECORDER_NODE]
+        for name in names:
+            module, pkg = NODES[name]
+            cfg = Path(get_package_share_directory(pkg)) / "config" / f"{name}.yaml"
+            params = dict(self.overrides.get(name, {}))
+            if name == T.RECORDER_NODE:
+                params["output"] = str(self.log_path.resolve())
+            cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(cfg),
+                   *_param_args(params)]
+            log = open(self.out_dir / "logs" / f"{name}.log", "wb")
+            # A session of its own: Ctrl-C in the terminal reaches the launcher only, which
+            # then stops the children in order (the recorder last, so it sees everything).
+            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+                                                stderr=subprocess.STDOUT,
+                                                start_new_session=True)
+
+    def dead(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        try:
+            text = (self.out_dir / "logs" / f"{name}.log").read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    def stop(self, timeout: float = 15.0) -> None:
+        """SIGINT to the nodes, then to the recorder; SIGKILL whatever does not exit."""
+        order = [n for n in self.procs if n != T.RECORDER_NODE] + \
+            [n for n in self.procs if n == T.RECORDER_NODE]
+        for group in (order[:-1] if self.record else order, order[-1:] if self.record else []):
+            for n in group:
+                if self.procs[n].poll() is None:
+                    self.procs[n].send_signal(signal.SIGINT)
+            deadline = time.monotonic() + timeout
+            for n in group:
+                p = self.procs[n]
+                try:
+                    p.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+    def __enter__(self) -> "System":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class Client(Node):
+    """Service clients and status subscriptions of a running system."""
+
+    def __init__(self, name: str = "biped_client"):
+        super().__init__(name)
+        sim, mgr = f"/{T.SIM_NODE}", f"/{T.MANAGER_NODE}"
+        self.clients_ = {
+            "reset": self.create_client(ResetSimulation, f"{sim}/reset"),
+            "push": self.create_client(ApplyPush, f"{sim}/push"),
+            "resume": self.create_client(Trigger, f"{sim}/resume"),
+            "transition_to_gait": self.create_client(TransitionToGait, f"{mgr}/transition_to_gait"),
+            "list_gaits": self.create_client(ListGaits, f"{mgr}/list_gaits"),
+            "set_gain_policy": self.create_client(SetGainPolicy, f"{mgr}/set_gain_policy"),
+        }
+        self.sim_status = None
+        self.gait_status = None
+        self.impacts: list = []
+        self.create_subscription(T.SIM_STATUS.msg_class, T.SIM_STATUS.name, self._on_sim,
+                                 T.SIM_STATUS.qos)
+        self.create_subscription(T.GAIT_STATUS.msg_class, T.GAIT_STATUS.name, self._on_gait,
+                                 T.GAIT_STATUS.qos)
+        self.create_subscription(T.IMPACT.msg_class, T.IMPACT.name, self.impacts.append,
+                                 T.IMPACT.qos)
+        self.status_history: list = []
+
+    def _on_sim(self, msg) -> None:
+        self.sim_status = msg
+        self.status_history.append(msg)
+
+    def _on_gait(self, msg) -> None:
+        self.gait_status = msg
+
+    def call(self, name: str, request, timeout: float = 10.0):
+        client = self.clients_[name]
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise BipedError(f"service {client.srv_name} is not available (is the system "
+                             f"running on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}?)")
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
+        if not future.done():
+            raise BipedError(f"service {client.srv_name} did not answer within {timeout:g} s")
+        return future.result()
+
+    def wait_ready(self, system: System | None, timeout: float = 60.0) -> None:
+        """Until every service answers and every node has subscribed to its inputs."""
+        need = {T.STATE.name: 1 + bool(system and system.record),
+                T.IMPACT.name: 1 + bool(system and system.record),
+                T.STEP_COMMAND.name: 1, T.TORQUE.name: 1}
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = [c.srv_name for c in self.clients_.values() if not c.service_is_ready()]
+            missing += [f"subscribers of {t}" for t, n in need.items()
+                        if self.count_subscribers(t) < n]
+            if not missing:
+                return
+            if system is not None and system.dead():
+                name, code = next(iter(system.dead().items()))
+                raise BipedError(f"{name} exited with status {code}:\n{system.log_tail(name)}")
+            if time.monotonic() > deadline:
+                raise BipedError(f"the system did not come up within {timeout:g} s; missing: "
+                                 f"{', '.join(missing)}")
+            rclpy.spin_once(self, timeout_sec=0.1)
+
+
+def make_request(call: str, args: dict):
+    if call == "transition_to_gait":
+        return TransitionToGait.Request(
+            target_gait=args["target"],
+            use_transition_controller=args.get("use_transition_controller", True),
+            baseline=args.get("baseline", "direct"))
+    if call == "set_gain_policy":
+        return SetGainPolicy.Request(policy=args["policy"])
+    if call == "push":
+        return ApplyPush.Request(impulse=[float(v) for v in args["impulse"]])
+    raise BipedError(f"unknown call {call!r}")
+
+
+def response_dict(resp) -> dict:
+    return {k: (list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v)
+            for k, v in ((s, getattr(resp, s)) for s in resp.get_fields_and_field_types())}
+
+
+def run_scenario(client: Client, system: System, scenario: Scenario,
+                 timeout_per_step: float = 30.0, say=print) -> dict:
+    """Reset onto the scenario's gait, make its calls after their steps, until it ends."""
+    resp = client.call("reset", ResetSimulation.Request(
+        gait=scenario.gait, velocity_perturbation=list(scenario.perturbation), state=[]),
+        timeout=30.0)
+    if not resp.success:
+        raise BipedError(f"reset refused: {resp.message}")
+    calls_done = []
+    pending = {k: [c for c in scenario.calls if c.after_step == k] for k in scenario.breakpoints}
+    t0 = time.monotonic()
+    last_step = 0
+    deadline = time.monotonic() + timeout_per_step
+    while True:
+        rclpy.spin_once(client, timeout_sec=0.05)
+        st = client.sim_status
+        if client.impacts and client.impacts[-1].step_index != last_step:
+            last_step = client.impacts[-1].step_index
+            deadline = time.monotonic() + timeout_per_step
+        if st is not None and st.status == SimStatus.PAUSED and st.step_index in pending:
+            for c in pending.pop(st.step_index):
+                r = client.call(c.call, make_request(c.call, c.args))
+                calls_done.append({"after_step": c.after_step, "call": c.call, "args": c.args,
+                                   "response": response_dict(r)})
+                say(f"after step {c.after_step}: {c.call} {c.args} -> "
+                    f"{'accepted' if getattr(r, 'accepted', getattr(r, 'success', False)) else 'REJECTED'}"
+                    f": {r.message}")
+            client.call("resume", Trigger.Request())
+            deadline = time.monotonic() + timeout_per_step
+        if st is not None and st.status in (SimStatus.STEP_LIMIT, SimStatus.FALLEN,
+                                            SimStatus.LOCKSTEP_TIMEOUT):
+            break
+        if system.dead():
+            name, code = next(iter(system.dead().items()))
+            raise BipedError(f"{name} exited with status {code} during the run:\n"
+                             f"{system.log_tail(name)}")
+        if time.monotonic() > deadline:
+            raise BipedError(f"no progress for {timeout_per_step:g} s after step {last_step}")
+    wall = time.monotonic() - t0
+    end = client.sim_status
+    result = {"status": STATUS_NAMES.get(end.status, str(end.status)), "reason": end.reason,
+              "steps": int(end.step_index), "wall_seconds": wall,
+              "sim_seconds": T.stamp_ns(end.header.stamp) * 1e-9, "calls": calls_done,
+              "violations": [m.reason for m in client.status_history
+                             if m.status == SimStatus.CONSTRAINT_VIOLATED]}
+    (system.out_dir / "run.json").write_text(json.dumps(result, indent=2))
+    return result

@@ -1,0 +1,212 @@
+"""biped_recorder: every biped topic and /joint_states to a rosbag2-compatible MCAP file.
+
+Profile ``ros2``, schemas ``ros2msg`` (the .msg text with its dependencies), messages in
+``cdr`` exactly as they crossed the wire (raw subscriptions: no re-serialization), channel
+metadata ``offered_qos_profiles`` from the publishers, log time = simulation time (the
+header stamp). Chunks are small and flushed to disk as they close, so a file cut short by
+a kill is readable up to its last chunk; Ctrl-C and SIGTERM finish the file properly.
+"""
+from __future__ import annotations
+
+import os
+import struct
+import sys
+from pathlib import Path
+
+try:
+    import yaml
+    from ament_index_python.packages import get_package_share_directory
+    from mcap.writer import CompressionType, Writer
+    from rcl_interfaces.msg import ParameterDescriptor
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                           ReliabilityPolicy)
+
+    from biped_bringup import topics as T
+    from biped_bringup.nodeutil import run_node
+    from biped_core.errors import BipedError
+except ImportError as exc:                           # pragma: no cover - a user's set-up error
+    sys.exit(f"biped_recorder: cannot import {exc.name!r}: the workspace is not sourced. Run "
+             f"`. tools/env.sh` from the repository, or start it with `biped-ros launch`.")
+
+SEPARATOR = "=" * 80
+DRAIN_HZ = 20
+READER_DEPTH = 5000      # messages a reader holds between drains (2.5 s of 2 kHz traffic)
+PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+              "int32", "uint32", "int64", "uint64", "string", "wstring"}
+INFINITE = {"sec": 9223372036, "nsec": 854775807}      # RMW_DURATION_INFINITE
+
+
+def _msg_text(pkg: str, typ: str) -> str:
+    path = Path(get_package_share_directory(pkg)) / "msg" / f"{typ}.msg"
+    try:
+        return path.read_text()
+    except OSError as exc:
+        raise BipedError(f"no message definition for {pkg}/{typ} at {path}: {exc.strerror}") \
+            from None
+
+
+def _field_types(text: str, pkg: str) -> list[tuple[str, str]]:
+    """The (package, type) of every complex field of a .msg text, in order."""
+    out = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        base = line.split()[0].split("[")[0].split("<=")[0]
+        if base in PRIMITIVES:          # constants are always of a primitive type
+            continue
+        dep_pkg, _, dep = base.rpartition("/")
+        out.append((dep_pkg or pkg, dep))
+    return out
+
+
+def message_definition(type_name: str) -> str:
+    """The ros2msg schema of ``pkg/msg/Type``: its .msg text, then each dependency once,
+    depth first, after a line of 80 '=' and ``MSG: pkg/Type``."""
+    pkg, _, typ = type_name.split("/")
+    parts, seen = [_msg_text(pkg, typ)], {(pkg, typ)}
+    stack = list(reversed(_field_types(parts[0], pkg)))
+    while stack:
+        dep = stack.pop()
+        if dep in seen:
+            continue
+        seen.add(dep)
+        text = _msg_text(*dep)
+        parts.append(f"{SEPARATOR}\nMSG: {dep[0]}/{dep[1]}\n{text}")
+        stack.extend(reversed(_field_types(text, dep[0])))
+    return "\n".join(p.rstrip("\n") for p in parts) + "\n"
+
+
+def _duration(d) -> dict:
+    ns = d.nanoseconds
+    if ns <= 0 or ns >= INFINITE["sec"] * 10 ** 9:
+        return dict(INFINITE) if ns != 0 else {"sec": 0, "nsec": 0}
+    return {"sec": ns // 10 ** 9, "nsec": ns % 10 ** 9}
+
+
+def qos_yaml(profiles) -> str:
+    """``offered_qos_profiles`` in rosbag2's format (version 9: policy names as strings)."""
+    names = {HistoryPolicy.KEEP_LAST: "keep_last", HistoryPolicy.KEEP_ALL: "keep_all",
+             ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best_effort",
+             DurabilityPolicy.VOLATILE: "volatile",
+             DurabilityPolicy.TRANSIENT_LOCAL: "transient_local",
+             LivelinessPolicy.AUTOMATIC: "automatic",
+             LivelinessPolicy.MANUAL_BY_TOPIC: "manual_by_topic"}
+    out = []
+    for q in profiles:
+        out.append({"history": names.get(q.history, "unknown"), "depth": int(q.depth),
+                    "reliability": names.get(q.reliability, "unknown"),
+                    "durability": names.get(q.durability, "unknown"),
+                    "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
+                    "liveliness": names.get(q.liveliness, "unknown"),
+                    "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
+                    "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
+    return yaml.safe_dump(out, sort_keys=False)
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """The stamp that opens every recorded message (std_msgs/Header or Clock), from CDR."""
+    little = data[1] == 1               # encapsulation CDR_LE = 0x0001
+    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class RecorderNode(Node):
+    def __init__(self):
+        super().__init__(T.RECORDER_NODE)
+        out = self.declare_parameter("output", "", ParameterDescriptor(
+            description="MCAP file to write (required)")).value
+        chunk_kb = self.declare_parameter("chunk_kb", 64, ParameterDescriptor(
+            description="chunk size [KiB]: at most this much is lost if the process is killed"
+        )).value
+        if not out:
+            raise BipedError("parameter 'output' (the MCAP file) is required")
+        self.path = Path(out)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.stream = open(self.path, "wb")
+        self.writer = Writer(self.stream, chunk_size=chunk_kb * 1024,
+                             compression=CompressionType.ZSTD)
+        self.writer.start(profile="ros2", library="biped_bringup recorder")
+        self.channels: dict[str, int] = {}
+        self.sequence: dict[str, int] = {}
+        self.count = 0
+        self.closed = False
+        # The readers live on a second node that no executor spins: a timer drains them
+        # DRAIN_HZ times a second. At 1 kHz lockstep, waking the executor for every message
+        # would cost the recorder half a core, taken from the simulator and the controller.
+        self.readers = rclpy.create_node(f"{T.RECORDER_NODE}_readers",
+                                         context=self.context)
+        self.subs = []
+        for topic in T.ALL_TOPICS:
+            qos = QoSProfile(history=topic.qos.history, depth=READER_DEPTH,
+                             reliability=topic.qos.reliability, durability=topic.qos.durability)
+            self.subs.append((topic, self.readers.create_subscription(
+                topic.msg_class, topic.name, lambda _m: None, qos, raw=True)))
+        self.create_timer(1.0 / DRAIN_HZ, self._drain)
+        self.create_timer(0.2, self.flush)
+        self.get_logger().info(f"recording {len(T.ALL_TOPICS)} topics to {self.path}")
+
+    def _channel(self, topic: T.Topic) -> int:
+        cid = self.channels.get(topic.name)
+        if cid is None:
+            schema = self.writer.register_schema(name=topic.type_name, encoding="ros2msg",
+                                                 data=message_definition(topic.type_name).encode())
+            offered = [i.qos_profile for i in
+                       self.readers.get_publishers_info_by_topic(topic.name)]
+            cid = self.writer.register_channel(
+                topic=topic.name, message_encoding="cdr", schema_id=schema,
+                metadata={"offered_qos_profiles": qos_yaml(offered or [topic.qos])})
+            self.channels[topic.name] = cid
+            self.sequence[topic.name] = 0
+        return cid
+
+    def _write(self, topic: T.Topic, data: bytes) -> None:
+        cid = self._channel(topic)
+        t = header_stamp_ns(data)
+        self.sequence[topic.name] += 1
+        self.writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data,
+                                sequence=self.sequence[topic.name])
+        self.count += 1
+
+    def _drain(self) -> None:
+        """Take every message waiting on any reader, in arrival order per topic."""
+        if self.closed:
+            return
+        for topic, sub in self.subs:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                self._write(topic, got[0])
+
+    def flush(self) -> None:
+        if not self.closed:
+            self.stream.flush()
+
+    def close(self) -> None:
+        """Finish the file (summary, indexes) and close it."""
+        if self.closed:
+            return
+        try:
+            self._drain()
+        except Exception as exc:        # keep what was written; say what was not
+            print(f"biped_recorder: could not drain the last messages: {exc}", file=sys.stderr)
+        self.closed = True
+        self.readers.destroy_node()
+        self.writer.finish()
+        self.stream.flush()
+        os.fsync(self.stream.fileno())
+        self.stream.close()
+        # The ROS context may already be shut down (SIGTERM): report on stderr.
+        print(f"biped_recorder: wrote {self.count} messages to {self.path}", file=sys.stderr)
+
+
+def main(args=None) -> None:
+    run_node(RecorderNode, "biped_recorder", args, keep_context_on_signal=True)
+
+
+if __name__ == "__main__":
+    main()

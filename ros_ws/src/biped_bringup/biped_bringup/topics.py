@@ -1,0 +1,117 @@
+"""The topics of the system, their types and QoS (DESIGN.md), and message conversions.
+
+One table, used by every node, the recorder and the replay, so that publishers,
+subscribers and the log agree. Conversions between messages and the core's types live
+here too; no formula does.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from biped_core.model import NQ, NU, NX
+from biped_core.supervisor import StepPlan
+
+# Deep enough that a recorder lagging by a second of 1 kHz ticks loses nothing.
+QOS_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type_name: str          # "pkg/msg/Type"
+    qos: QoSProfile
+
+    @property
+    def msg_class(self):
+        pkg, _, typ = self.type_name.split("/")
+        module = __import__(f"{pkg}.msg", fromlist=[typ])
+        return getattr(module, typ)
+
+
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", QOS_CLOCK)
+JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", QOS_SENSOR)
+STATE = Topic("/biped/state", "biped_interfaces/msg/HybridState", QOS_RELIABLE)
+TORQUE = Topic("/biped/torque_command", "biped_interfaces/msg/TorqueCommand", QOS_RELIABLE)
+IMPACT = Topic("/biped/impact", "biped_interfaces/msg/ImpactEvent", QOS_LATCHED)
+STEP_COMMAND = Topic("/biped/step_command", "biped_interfaces/msg/StepCommand", QOS_LATCHED)
+GAIT_STATUS = Topic("/biped/gait_status", "biped_interfaces/msg/GaitStatus", QOS_LATCHED)
+SIM_STATUS = Topic("/biped/status", "biped_interfaces/msg/SimStatus", QOS_LATCHED)
+
+ALL_TOPICS = (CLOCK, JOINT_STATES, STATE, TORQUE, IMPACT, STEP_COMMAND, GAIT_STATUS, SIM_STATUS)
+BY_NAME = {t.name: t for t in ALL_TOPICS}
+
+SIM_NODE = "biped_sim_node"
+CONTROLLER_NODE = "controller_node"
+MANAGER_NODE = "gait_manager_node"
+RECORDER_NODE = "biped_recorder"
+
+MODE_TO_MSG = {"event": 0, "transition": 1, "nominal": 2}
+MSG_TO_MODE = {v: k for k, v in MODE_TO_MSG.items()}
+PHASE_TO_MSG = {"walking": 0, "waiting": 1, "converging": 2}
+
+
+def to_stamp(t: float) -> Time:
+    """Simulation time [s] as a ROS Time (nanoseconds rounded)."""
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def state_vector(msg) -> np.ndarray:
+    """[q, dq] of a HybridState (16 floats)."""
+    return np.concatenate([np.asarray(msg.q, dtype=float), np.asarray(msg.dq, dtype=float)])
+
+
+def finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def plan_to_msg(plan: StepPlan, msg) -> None:
+    """Fill a StepCommand from a core StepPlan."""
+    msg.step_index = int(plan.step)
+    msg.gait = plan.gait
+    msg.mode = MODE_TO_MSG[plan.mode]
+    msg.gain_index = int(plan.gain_index)
+    amp = np.asarray(plan.amplitude, dtype=float)
+    msg.beta = amp if plan.mode == "event" else np.zeros(NU)
+    msg.xi = amp if plan.mode == "transition" else np.zeros(NU)
+    msg.desired_final_state = np.asarray(plan.x_desired, dtype=float)
+    msg.has_reference = plan.x_reference is not None
+    msg.reference_initial_state = (np.asarray(plan.x_reference, dtype=float)
+                                   if plan.x_reference is not None else np.zeros(NX))
+    msg.error_norm = float(plan.error_norm)
+
+
+def msg_to_plan(msg) -> StepPlan:
+    """The core StepPlan a StepCommand carries."""
+    mode = MSG_TO_MODE.get(int(msg.mode))
+    if mode is None:
+        raise ValueError(f"unknown StepCommand mode {msg.mode}")
+    amp = np.asarray(msg.xi if mode == "transition" else msg.beta, dtype=float)
+    ref = np.asarray(msg.reference_initial_state, dtype=float) if msg.has_reference else None
+    return StepPlan(step=int(msg.step_index), gait=msg.gait, mode=mode,
+                    gain_index=int(msg.gain_index), amplitude=amp,
+                    x_desired=np.asarray(msg.desired_final_state, dtype=float),
+                    x_reference=ref, error_norm=float(msg.error_norm))
+
+
+__all__ = ["ALL_TOPICS", "BY_NAME", "NQ", "NU", "NX"]
