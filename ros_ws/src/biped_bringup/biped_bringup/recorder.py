@@ -88,19 +88,18 @@ def _duration(d) -> dict:
 
 def qos_yaml(profiles) -> str:
     """``offered_qos_profiles`` in rosbag2's format (version 9: policy names as strings)."""
-    names = {HistoryPolicy.KEEP_LAST: "keep_last", HistoryPolicy.KEEP_ALL: "keep_all",
-             ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best_effort",
-             DurabilityPolicy.VOLATILE: "volatile",
-             DurabilityPolicy.TRANSIENT_LOCAL: "transient_local",
-             LivelinessPolicy.AUTOMATIC: "automatic",
-             LivelinessPolicy.MANUAL_BY_TOPIC: "manual_by_topic"}
+    def name(policy_enum, value) -> str:
+        try:
+            return policy_enum(int(value)).name.lower()
+        except ValueError:
+            return "unknown"
     out = []
     for q in profiles:
-        out.append({"history": names.get(q.history, "unknown"), "depth": int(q.depth),
-                    "reliability": names.get(q.reliability, "unknown"),
-                    "durability": names.get(q.durability, "unknown"),
+        out.append({"history": name(HistoryPolicy, q.history), "depth": int(q.depth),
+                    "reliability": name(ReliabilityPolicy, q.reliability),
+                    "durability": name(DurabilityPolicy, q.durability),
                     "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
-                    "liveliness": names.get(q.liveliness, "unknown"),
+                    "liveliness": name(LivelinessPolicy, q.liveliness),
                     "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
                     "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
     return yaml.safe_dump(out, sort_keys=False)

@@ -1,0 +1,90 @@
+"""Helpers for the ROS tests: every system runs on its own localhost-only domain, and every
+process a test starts is stopped when the test ends."""
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "ros_ws" / "src" / "biped_bringup" / "config" / "demo_scenario.yaml"
+_domains = itertools.count(0)
+
+
+def fresh_domain() -> int:
+    """A ROS domain id of this test run only (the session's base, then the next ids)."""
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    return 100 + (base * 7 + next(_domains)) % 130
+
+
+def env_for(domain: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def launch(out: Path, scenario: Path = DEMO, domain: int | None = None, extra=(),
+           timeout: float = 300) -> subprocess.CompletedProcess:
+    domain = fresh_domain() if domain is None else domain
+    return subprocess.run(["biped-ros", "launch", "--scenario", str(scenario), "--out", str(out),
+                           "--domain-id", str(domain), *extra], env=env_for(domain),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@contextmanager
+def ros_context(domain: int):
+    """rclpy initialised in this process on ``domain`` (restored afterwards)."""
+    import rclpy
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+        if old is not None:
+            os.environ["ROS_DOMAIN_ID"] = old
+
+
+@contextmanager
+def running_system(tmp: Path, overrides: dict | None = None, record: bool = True):
+    """A System plus a Client node in this process, ready; everything stopped afterwards."""
+    from biped_bringup.launcher import Client, System
+    domain = fresh_domain()
+    system = System(tmp, domain, overrides or {}, record=record)
+    with ros_context(domain):
+        client = Client("test_client")
+        try:
+            system.start()
+            client.wait_ready(system)
+            yield system, client
+        finally:
+            client.destroy_node()
+            system.stop()
+
+
+def spin_until(client, predicate, timeout: float = 20.0) -> bool:
+    import rclpy
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        rclpy.spin_once(client, timeout_sec=0.05)
+    return predicate()
+
+
+def no_leftover_processes() -> list[str]:
+    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
+    mods = ("biped_sim_node.node", "controller_node.node", "gait_manager_node.node",
+            "biped_bringup.recorder")
+    me = str(os.getpid())
+    return [line for line in out.splitlines() if any(m in line for m in mods)
+            and not line.strip().startswith(me)]
+
+
+PY = sys.executable

@@ -1,0 +1,239 @@
+"""The ROS 2 system, end to end, with the nodes as separate processes (issue: ROS system)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+import rosutil
+from biped_core.hybrid import Simulator, settings_from_params
+from biped_core.mcaplog import read_log
+from biped_core.report import step_table
+from biped_core.supervisor import GaitSupervisor, walk
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def demo_runs(tmp_path_factory):
+    """The demo scenario, twice."""
+    runs = []
+    for i in range(2):
+        out = tmp_path_factory.mktemp(f"demo{i}")
+        proc = rosutil.launch(out, extra=("--report",))
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        runs.append(out)
+    assert rosutil.no_leftover_processes() == []
+    return runs
+
+
+def impacts(out):
+    return [m.msg for m in read_log(out / "run.mcap").topic("/biped/impact")]
+
+
+def test_demo_transitions_at_step5_and_converges_to_gait1(demo_runs, params, library):
+    out = demo_runs[0]
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "STEP_LIMIT" and run["steps"] == 20
+    call = run["calls"][0]
+    assert call["after_step"] == 5 and call["response"]["accepted"]
+    rows = step_table(read_log(out / "run.mcap"))
+    assert [r["step"] for r in rows] == list(range(1, 21))
+    assert all(r["gait"] == "gait2" and r["mode"] == "event" for r in rows[:5])
+    assert rows[5]["mode"] == "transition" and rows[5]["gait"] == "gait1"   # step 6
+    ev = impacts(out)
+    assert ev[6].mode == 1 and ev[6].gait == "gait1" and ev[6].step_index == 6
+    # Converged to gait 1 (the sampled loop's fixed point) within 8 steps of the request.
+    ref = library.reference_points("sampled", params.control.control_rate)["gait1"]
+    errs = {e.step_index: np.linalg.norm(np.asarray(e.pre_impact_state) - ref) for e in ev[1:]}
+    assert min(k for k, e in errs.items() if k > 5 and e < 1e-3) <= 5 + 8
+    assert errs[20] < 1e-3
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["falls"] == [] and summary["final_status"] == "STEP_LIMIT"
+    for name in ("phase_portraits.png", "torques.png", "convergence.png", "steps.md"):
+        assert (out / "report" / name).stat().st_size > 0
+
+
+def test_ros_loop_equals_the_core_sampled_simulation(demo_runs, params, library):
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, library.gait("gait2").step_duration, mode="sampled")
+    sup = GaitSupervisor(library, "gait2", "adaptive", params.feedback.algorithm_epsilon,
+                         params.feedback.convergence_tol,
+                         fixed_points=library.reference_points("sampled",
+                                                               params.control.control_rate))
+    core = walk(sim, sup, sup.x_star("gait2"), 20, settings,
+                requests={5: ("gait1", True, "direct")})
+    ros = impacts(demo_runs[0])[1:]
+    assert len(ros) == len(core.steps) == 20
+    for e, rec, plan in zip(ros, core.steps, core.plans):
+        assert np.max(np.abs(np.asarray(e.pre_impact_state) - rec.x_minus)) < 1e-6
+        assert e.mode == {"event": 0, "transition": 1, "nominal": 2}[plan.mode]
+
+
+def test_lockstep_is_deterministic(demo_runs):
+    a, b = (impacts(out) for out in demo_runs)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert x.step_index == y.step_index
+        assert list(x.pre_impact_state) == list(y.pre_impact_state)
+        assert list(x.post_impact_state) == list(y.post_impact_state)
+        assert (x.header.stamp.sec, x.header.stamp.nanosec) == \
+            (y.header.stamp.sec, y.header.stamp.nanosec)
+
+
+def test_mcap_log_is_a_ros2_bag(demo_runs):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    path = demo_runs[0] / "run.mcap"
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        summary = reader.get_summary()
+        assert header.profile == "ros2"
+        topics = [c.topic for c in summary.channels.values()]
+        assert len(topics) == len(set(topics))                    # one channel per topic
+        assert {"/biped/state", "/biped/torque_command", "/biped/impact", "/biped/step_command",
+                "/biped/gait_status", "/biped/status", "/clock", "/joint_states"} <= set(topics)
+        for ch in summary.channels.values():
+            assert ch.message_encoding == "cdr"
+            schema = summary.schemas[ch.schema_id]
+            assert schema.encoding == "ros2msg"
+            qos = yaml.safe_load(ch.metadata["offered_qos_profiles"])
+            assert qos and {"reliability", "durability", "history", "depth"} <= set(qos[0])
+        state_schema = next(summary.schemas[c.schema_id] for c in summary.channels.values()
+                            if c.topic == "/biped/state")
+        assert state_schema.name == "biped_interfaces/msg/HybridState"
+        assert "MSG: std_msgs/Header" in state_schema.data.decode()
+        assert "MSG: builtin_interfaces/Time" in state_schema.data.decode()
+        decoded = list(reader.iter_decoded_messages(topics=["/biped/impact"]))
+    assert [m.decoded_message.step_index for m in decoded] == list(range(21))
+    # Log time is simulation time, and messages carry exactly their CDR payload.
+    for _s, _c, msg, dec in decoded:
+        stamp = dec.header.stamp.sec * 10 ** 9 + dec.header.stamp.nanosec
+        assert msg.log_time == stamp
+    run = json.loads((demo_runs[0] / "run.json").read_text())
+    assert decoded[-1].decoded_message.step_index == run["steps"]
+
+
+def test_log_decodes_to_what_was_published(tmp_path, library):
+    """A live subscriber and the log see the same ImpactEvents."""
+    from biped_interfaces.srv import ResetSimulation
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False,
+                                                              "max_steps": 4}}) as (system, c):
+        r = c.call("reset", ResetSimulation.Request(gait="gait1",
+                                                    velocity_perturbation=[0.02] * 6), 30)
+        assert r.success, r.message
+        assert rosutil.spin_until(c, lambda: c.sim_status is not None and
+                                  c.sim_status.status == 5 and len(c.impacts) >= 5, 60)
+        live = [(m.step_index, list(m.pre_impact_state)) for m in c.impacts]
+    logged = [(m.step_index, list(m.pre_impact_state)) for m in impacts(tmp_path)]
+    assert logged == live and len(live) == 5
+
+
+def test_bad_requests_are_rejected_and_change_nothing(tmp_path):
+    from biped_interfaces.srv import ResetSimulation, SetGainPolicy, TransitionToGait
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False}},
+                                record=False) as (system, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait2"), 30).success
+        assert rosutil.spin_until(c, lambda: c.gait_status is not None)
+        r = c.call("transition_to_gait", TransitionToGait.Request(
+            target_gait="gait9", use_transition_controller=True))
+        assert not r.accepted and "unknown gait 'gait9'" in r.message
+        assert c.gait_status.target_gait == "gait2"
+        r = c.call("transition_to_gait", TransitionToGait.Request(
+            target_gait="gait1", use_transition_controller=True))
+        assert r.accepted and list(r.plan) == ["gait2", "gait1"] and len(r.xi) == 6
+        r2 = c.call("transition_to_gait", TransitionToGait.Request(
+            target_gait="gait2", use_transition_controller=True))
+        assert not r2.accepted and "already under way" in r2.message
+        r = c.call("set_gain_policy", SetGainPolicy.Request(policy="K7"))
+        assert not r.accepted and "unknown gain policy" in r.message
+        # Malformed reset states: rejected, and the walk goes on.
+        step_before = c.impacts[-1].step_index
+        for req in (ResetSimulation.Request(gait="gait2", state=[0.1] * 15),
+                    ResetSimulation.Request(gait="gait2", state=[float("nan")] * 16),
+                    ResetSimulation.Request(gait="gait2", velocity_perturbation=[0.1] * 5),
+                    ResetSimulation.Request(gait="nope")):
+            r = c.call("reset", req, 30)
+            assert not r.success and r.message
+        assert rosutil.spin_until(c, lambda: c.impacts[-1].step_index >= step_before + 2)
+        assert all(m.step_index != 0 for m in c.impacts if m.step_index > step_before)
+        assert c.sim_status.status == 1                    # still RUNNING
+
+
+def test_killing_the_controller_gives_a_lockstep_timeout(tmp_path):
+    from biped_interfaces.srv import ResetSimulation
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False,
+                                                              "lockstep_timeout": 1.5}},
+                                record=False) as (system, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait1"), 30).success
+        assert rosutil.spin_until(c, lambda: len(c.impacts) >= 2)
+        system.procs["controller_node"].kill()
+        t0 = time.monotonic()
+        assert rosutil.spin_until(c, lambda: c.sim_status.status == 4, 20)
+        assert time.monotonic() - t0 < 10
+        assert "no torque command" in c.sim_status.reason
+        n = len(c.impacts)
+        assert system.procs["biped_sim_node"].poll() is None     # it stops, it does not hang
+        rosutil.spin_until(c, lambda: False, 1.0)
+        assert len(c.impacts) == n
+
+
+def test_replay_republishes_the_impact_events(demo_runs):
+    import rclpy
+    from biped_bringup import topics as T
+    domain = rosutil.fresh_domain()
+    got = []
+    with rosutil.ros_context(domain):
+        node = rclpy.create_node("replay_listener")
+        node.create_subscription(T.IMPACT.msg_class, T.IMPACT.name, got.append, T.IMPACT.qos)
+        proc = subprocess.Popen(["biped-ros", "replay", str(demo_runs[0] / "run.mcap"),
+                                 "--rate", "0", "--wait", "10"], env=rosutil.env_for(domain),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            rosutil.spin_until(node, lambda: len(got) >= 21, 60)
+        finally:
+            out, _ = proc.communicate(timeout=60)
+        node.destroy_node()
+    assert proc.returncode == 0, out
+    ref = impacts(demo_runs[0])
+    assert [list(m.pre_impact_state) for m in got] == [list(m.pre_impact_state) for m in ref]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_recorder_file_survives_sigterm_and_kill(tmp_path, sig):
+    from biped_interfaces.srv import ResetSimulation
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False},
+                                           "biped_recorder": {"chunk_kb": 16}}) as (system, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait1"), 30).success
+        assert rosutil.spin_until(c, lambda: len(c.impacts) >= 4, 60)
+        rec = system.procs["biped_recorder"]
+        rec.send_signal(sig)
+        rec.wait(20)
+        seen = {m.step_index for m in c.impacts}
+    log = read_log(tmp_path / "run.mcap")
+    steps = {m.msg.step_index for m in log.topic("/biped/impact")}
+    if sig == signal.SIGTERM:
+        assert log.complete                               # finished properly
+        assert {0, 1, 2, 3} <= steps
+    else:
+        assert not log.complete                           # cut short, read up to the end
+        assert len(log.topic("/biped/state")) > 100
+    assert steps <= seen
+
+
+def test_a_node_without_the_workspace_sourced_says_so():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = ""
+    proc = subprocess.run([rosutil.PY, "-m", "controller_node.node"], env=env,
+                          capture_output=True, text=True, timeout=60,
+                          cwd=str(rosutil.ROOT / "controller_node"))
+    assert proc.returncode != 0
+    assert "the workspace is not sourced" in proc.stderr
+    assert "Traceback" not in proc.stderr
