@@ -34,14 +34,16 @@ $(STAMP_WS): $(STAMP_VENV) $(WS_SOURCES)
 		--event-handlers console_cohesion- summary+
 	@touch $@
 
+DEMO_SCENARIO := ros_ws/src/biped_bringup/config/demo_scenario.yaml
+
 demo: setup
-	$(ENV) biped demo
+	$(ENV) biped-ros launch --scenario $(DEMO_SCENARIO) --out runs/$$(date +%Y%m%d-%H%M%S) --report
 
 test: setup
 	$(ENV) python -m pytest -q tests
 
 bench: setup
-	$(ENV) biped bench
+	$(ENV) biped-ros bench
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -74,13 +74,12 @@ class SimNode(Node):
         self.plant = Plant(Simulator.from_params(self.params), settings, self.params)
         self.references = self.library.reference_points("sampled", settings.control_rate)
 
-        self.pub_state = self.create_publisher(HybridState, T.STATE.name, T.STATE.qos)
-        self.pub_impact = self.create_publisher(ImpactEvent, T.IMPACT.name, T.IMPACT.qos)
-        self.pub_status = self.create_publisher(SimStatus, T.SIM_STATUS.name, T.SIM_STATUS.qos)
-        self.pub_clock = self.create_publisher(Clock, T.CLOCK.name, T.CLOCK.qos)
-        self.pub_joints = self.create_publisher(JointState, T.JOINT_STATES.name,
-                                                T.JOINT_STATES.qos)
-        self.create_subscription(T.TORQUE.msg_class, T.TORQUE.name, self.on_torque, T.TORQUE.qos)
+        self.pub_state = T.publisher(self, T.STATE, lean=True)
+        self.pub_impact = T.publisher(self, T.IMPACT)
+        self.pub_status = T.publisher(self, T.SIM_STATUS)
+        self.pub_clock = T.publisher(self, T.CLOCK, lean=True)
+        self.pub_joints = T.publisher(self, T.JOINT_STATES, lean=True)
+        T.subscription(self, T.TORQUE, self.on_torque, lean=True)
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_service(ApplyPush, "~/push", self.on_push)
         self.create_service(Trigger, "~/resume", self.on_resume)
@@ -96,8 +95,7 @@ class SimNode(Node):
         self.tick_count = 0
         self.last_u = np.zeros(6)
         self.step_mode: dict[int, tuple[str, int]] = {}
-        self.create_subscription(T.STEP_COMMAND.msg_class, T.STEP_COMMAND.name,
-                                 self.on_step_command, T.STEP_COMMAND.qos)
+        T.subscription(self, T.STEP_COMMAND, self.on_step_command)
         self.status(SimStatus.IDLE, "ready")
         if self.realtime:
             self.create_timer(self.plant.dt, self.on_realtime_tick)

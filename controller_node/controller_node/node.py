@@ -38,10 +38,9 @@ class ControllerNode(Node):
         self.plans: dict = {}
         self.outputs: dict[int, Output] = {}
         self.pending = None
-        self.pub = self.create_publisher(TorqueCommand, T.TORQUE.name, T.TORQUE.qos)
-        self.create_subscription(T.STATE.msg_class, T.STATE.name, self.on_state, T.STATE.qos)
-        self.create_subscription(T.STEP_COMMAND.msg_class, T.STEP_COMMAND.name,
-                                 self.on_step_command, T.STEP_COMMAND.qos)
+        self.pub = T.publisher(self, T.TORQUE, lean=True)
+        T.subscription(self, T.STATE, self.on_state, lean=True)
+        T.subscription(self, T.STEP_COMMAND, self.on_step_command)
 
     def on_step_command(self, msg) -> None:
         try:

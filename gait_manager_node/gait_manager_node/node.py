@@ -51,10 +51,9 @@ class GaitManagerNode(Node):
         self.supervisor: GaitSupervisor | None = None
         self.last_impact: tuple[int, int] | None = None
         self.step_index = 0
-        self.pub_cmd = self.create_publisher(StepCommand, T.STEP_COMMAND.name, T.STEP_COMMAND.qos)
-        self.pub_status = self.create_publisher(GaitStatus, T.GAIT_STATUS.name,
-                                                T.GAIT_STATUS.qos)
-        self.create_subscription(T.IMPACT.msg_class, T.IMPACT.name, self.on_impact, T.IMPACT.qos)
+        self.pub_cmd = T.publisher(self, T.STEP_COMMAND)
+        self.pub_status = T.publisher(self, T.GAIT_STATUS)
+        T.subscription(self, T.IMPACT, self.on_impact)
         self.create_service(TransitionToGait, "~/transition_to_gait", self.on_transition)
         self.create_service(ListGaits, "~/list_gaits", self.on_list)
         self.create_service(SetGainPolicy, "~/set_gain_policy", self.on_policy)

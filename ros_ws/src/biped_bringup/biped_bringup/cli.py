@@ -168,6 +168,41 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def ros_bench(scenario: Path | None = None) -> dict:
+    """ros_lockstep_rtf and ros_tick_us: the demo scenario at the control rate, measured by
+    the simulator's own wall clock (the launcher's start-up excluded)."""
+    import subprocess
+    import tempfile
+    from biped_bringup.launcher import ros_env
+    scenario = scenario or Path(__file__).resolve().parents[1] / "config" / "demo_scenario.yaml"
+    if not scenario.is_file():
+        from ament_index_python.packages import get_package_share_directory
+        scenario = Path(get_package_share_directory("biped_bringup")) / "config" / \
+            "demo_scenario.yaml"
+    domain = 200 + os.getpid() % 30
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-m", "biped_bringup.cli", "launch", "--scenario",
+                               str(scenario), "--out", tmp, "--domain-id", str(domain)],
+                              env=ros_env(domain), capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}{proc.stderr[-500:]}")
+        stats = json.loads((Path(tmp) / "sim_stats.json").read_text())
+    return {"ros_lockstep_rtf": stats["real_time_factor"], "ros_tick_us": stats["ros_tick_us"],
+            "ros_tick_round_trip_us": stats["tick_round_trip_us_median"],
+            "ros_tick_sim_work_us": stats["tick_work_us_median"], "ros_ticks": stats["ticks"]}
+
+
+def cmd_bench(args) -> int:
+    from biped_core import bench
+    from biped_core.analysis import jsonable
+    from biped_core.library import load_library
+    from biped_core.params import load_params
+    extra = {"ros": ros_bench}
+    result = bench.run(load_params(args.params), load_library(args.library), args.only, extra)
+    print(json.dumps(jsonable(result), indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="biped-ros", description="Run and talk to the biped "
                                  "system without the ROS command line.")
@@ -198,6 +233,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=0.0,
                    help="wait up to this long [s] for subscribers first")
     p.set_defaults(func=cmd_replay)
+    p = sub.add_parser("bench", help="all benchmarks (core and ROS lockstep) as one JSON object")
+    p.add_argument("--params")
+    p.add_argument("--library")
+    p.add_argument("--only", nargs="+")
+    p.set_defaults(func=cmd_bench)
     return ap
 
 

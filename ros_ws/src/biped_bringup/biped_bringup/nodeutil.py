@@ -1,6 +1,7 @@
 """How every node of the system is run: init, spin, and a clean exit on Ctrl-C or SIGTERM."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Callable
@@ -34,8 +35,14 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
         rclpy.init(args=args)
     node = None
     code = 0
+    profile = os.environ.get("BIPED_PROFILE_DIR")
+    profiler = None
     try:
         node = factory()
+        if profile:                     # developer aid: a cProfile dump per node
+            import cProfile
+            profiler = cProfile.Profile()
+            profiler.enable()
         # rclpy's experimental EventsExecutor spins a core at 100 % while idle in this
         # build of the wheels, so the plain single-threaded executor it is.
         rclpy.spin(node)
@@ -45,6 +52,9 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
         print(f"{name}: {exc}", file=sys.stderr)
         code = 2
     finally:
+        if profiler is not None:
+            profiler.disable()
+            profiler.dump_stats(os.path.join(profile, f"{name}.prof"))
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from biped_core.model import NQ, NU, NX
@@ -64,6 +65,21 @@ RECORDER_NODE = "biped_recorder"
 MODE_TO_MSG = {"event": 0, "transition": 1, "nominal": 2}
 MSG_TO_MODE = {v: k for k, v in MODE_TO_MSG.items()}
 PHASE_TO_MSG = {"walking": 0, "waiting": 1, "converging": 2}
+
+
+def publisher(node, topic: Topic, lean: bool = False):
+    """A publisher of ``topic`` with its QoS. ``lean``: without rclpy's default QoS-event
+    handlers, which the executor would otherwise poll on every wake-up (for the 1 kHz
+    lockstep topics, where that overhead is a large part of a tick)."""
+    kw = {"event_callbacks": PublisherEventCallbacks(use_default_callbacks=False)} if lean else {}
+    return node.create_publisher(topic.msg_class, topic.name, topic.qos, **kw)
+
+
+def subscription(node, topic: Topic, callback, lean: bool = False):
+    """A subscription to ``topic`` with its QoS (``lean`` as for ``publisher``)."""
+    kw = {"event_callbacks": SubscriptionEventCallbacks(use_default_callbacks=False)} \
+        if lean else {}
+    return node.create_subscription(topic.msg_class, topic.name, callback, topic.qos, **kw)
 
 
 def to_stamp(t: float) -> Time:

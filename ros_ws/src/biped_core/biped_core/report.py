@@ -58,10 +58,11 @@ def step_table(log: Log) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = ["| step | gait | mode | gain index | ‖δx‖ | peak torque [N m] |",
-             "|---:|---|---|---:|---:|---:|"]
+    lines = ["| step | gait | mode | gain index | ‖δx‖ after the step (to gait) | "
+             "peak torque [N m] |", "|---:|---|---|---:|---:|---:|"]
     for r in rows:
-        err = f"{r['error_norm']:.3e}" if r["error_norm"] is not None else "-"
+        err = (f"{r['error_norm']:.3e} ({r['error_gait']})" if r["error_norm"] is not None
+               else "-")
         lines.append(f"| {r['step']} | {r['gait']} | {r['mode']} | {r['gain_index']} | {err} | "
                      f"{r['peak_torque']:.3f} |")
     return "\n".join(lines)
