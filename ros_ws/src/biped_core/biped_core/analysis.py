@@ -131,19 +131,26 @@ def walk_summary(result: WalkResult, x_star_of, convergence_tol: float, first: i
     }
 
 
+def walk_setup(params: Params, lib: GaitLibrary, gait: str, policy: str, mode: str,
+               tol: float, record_dt: float | None):
+    """A simulator, step settings and a supervisor for walking ``gait`` in ``mode``."""
+    g = lib.gait(gait)
+    sim = Simulator.from_params(params)
+    settings = settings_from_params(params, g.step_duration, mode=mode, rtol=tol, atol=tol,
+                                    record_dt=record_dt)
+    sup = GaitSupervisor(lib, gait, policy, params.feedback.algorithm_epsilon,
+                         params.feedback.convergence_tol,
+                         fixed_points=lib.reference_points(mode, settings.control_rate))
+    return sim, settings, sup
+
+
 def perturbation_experiment(params: Params, lib: GaitLibrary, name: str, velocity: float,
                             policy: str, steps: int, perturb_all: bool = False,
                             mode: str = "continuous", record_dt: float | None = None,
                             tol: float = 1e-9, x0: np.ndarray | None = None
                             ) -> tuple[dict, WalkResult]:
     """Section 4: start at x* + perturbation (or at x0), walk ``steps`` steps under a policy."""
-    gait = lib.gait(name)
-    sim = Simulator.from_params(params)
-    settings = settings_from_params(params, gait.step_duration, mode=mode, rtol=tol, atol=tol,
-                                    record_dt=record_dt)
-    sup = GaitSupervisor(lib, name, policy, params.feedback.algorithm_epsilon,
-                         params.feedback.convergence_tol,
-                         fixed_points=lib.reference_points(mode, settings.control_rate))
+    sim, settings, sup = walk_setup(params, lib, name, policy, mode, tol, record_dt)
     x0 = perturbed_state(sup.x_star(name), velocity, perturb_all) if x0 is None else x0
     result = walk(sim, sup, x0, steps, settings)
     summary = walk_summary(result, sup.x_star, params.feedback.convergence_tol)
@@ -185,14 +192,8 @@ def transition_experiment(params: Params, lib: GaitLibrary, source: str, target:
     """Section 4: walk the source gait (from its fixed point), request the transition after
     ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller),
     ``direct`` or ``naive``."""
-    src = lib.gait(source)
     lib.gait(target)
-    sim = Simulator.from_params(params)
-    settings = settings_from_params(params, src.step_duration, mode=mode, rtol=tol, atol=tol,
-                                    record_dt=record_dt)
-    sup = GaitSupervisor(lib, source, policy, params.feedback.algorithm_epsilon,
-                         params.feedback.convergence_tol,
-                         fixed_points=lib.reference_points(mode, settings.control_rate))
+    sim, settings, sup = walk_setup(params, lib, source, policy, mode, tol, record_dt)
     request = (target, baseline is None, baseline or "direct")
     result = walk(sim, sup, sup.x_star(source), steps_before + steps_after, settings,
                   requests={steps_before: request})
@@ -221,3 +222,82 @@ def transition_experiment(params: Params, lib: GaitLibrary, source: str, target:
         "mu": params.limits.mu,
     })
     return summary, result
+
+
+_ROBUST: dict = {}
+
+
+def _robust_init(params: Params, lib: GaitLibrary, gait: str, policy: str, steps: int) -> None:
+    _ROBUST.update(params=params, lib=lib, gait=gait, policy=policy, steps=steps,
+                   sim=Simulator.from_params(params))
+
+
+def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None]:
+    p, lib, gait = _ROBUST["params"], _ROBUST["lib"], _ROBUST["gait"]
+    settings = settings_from_params(p, lib.gait(gait).step_duration, rtol=1e-9, atol=1e-9)
+    sup = GaitSupervisor(lib, gait, _ROBUST["policy"], p.feedback.algorithm_epsilon,
+                         p.feedback.convergence_tol)
+    res = walk(_ROBUST["sim"], sup, x0, _ROBUST["steps"], settings, stop_when_converged=True)
+    errs = res.errors(sup.x_star)
+    conv = next((i + 1 for i, e in enumerate(errs) if e < p.feedback.convergence_tol), None)
+    return conv is not None and res.fell is None, conv, res.fell
+
+
+def robustness_map(params: Params, lib: GaitLibrary, gait: str, policy: str = "adaptive",
+                   sizes=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8), samples: int = 24, seed: int = 1,
+                   steps: int = 30, all_velocities: bool = False,
+                   workers: int | None = None) -> dict:
+    """Estimate the basin of attraction: for each size s, ``samples`` random directions d
+    (seeded) in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1),
+    walk up to ``steps`` steps, and count the starts that converge (2e-6) without falling."""
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    g = lib.gait(gait)
+    rng = np.random.default_rng(seed)
+    dim = 8 if all_velocities else 6
+    tasks, owners = [], []
+    for s in sizes:
+        for _ in range(samples):
+            d = rng.normal(size=dim)
+            x0 = g.x_star.copy()
+            x0[NX - dim:] += s * d / np.linalg.norm(d)
+            tasks.append(x0)
+            owners.append(s)
+    workers = workers or os.cpu_count() or 1
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"), initializer=_robust_init,
+                             initargs=(params, lib, gait, policy, steps)) as pool:
+        results = list(pool.map(_robust_task, tasks, chunksize=4))
+    per_size = []
+    for s in sizes:
+        rs = [r for r, o in zip(results, owners) if o == s]
+        ok = [r for r in rs if r[0]]
+        per_size.append({"size": s, "fraction_converged": len(ok) / len(rs),
+                         "converged": len(ok), "samples": len(rs),
+                         "falls": sum(1 for r in rs if r[2]),
+                         "median_steps_to_converge": float(np.median([r[1] for r in ok]))
+                         if ok else None})
+    return {"gait": gait, "policy": policy, "seed": seed, "steps": steps,
+            "perturbed": "dq1..dq8" if all_velocities else "dq3..dq8",
+            "sizes": list(sizes), "fraction_converged": [p["fraction_converged"] for p in per_size],
+            "per_size": per_size}
+
+
+def plot_robustness(maps: list[dict], path) -> None:
+    """Fraction of converging starts against the perturbation size, one curve per map."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for m in maps:
+        ax.plot(m["sizes"], m["fraction_converged"], "o-",
+                label=f"{m['gait']}, {m['policy']}")
+    ax.set_xlabel(f"velocity perturbation |d(dq)| on {maps[0]['perturbed']} [rad/s]")
+    ax.set_ylabel("fraction converging to 2e-6")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Basin of attraction (random directions, seeded)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -104,6 +104,15 @@ def bench_transition(params: Params, lib: GaitLibrary) -> dict:
             "transition_design_evaluations": res.evaluations}
 
 
+def bench_gait_design(params: Params, lib: GaitLibrary) -> dict:
+    """gait_design_s: one gait (L = 0.16 m) designed from the paper's gait-1 start."""
+    from .gait_design import GaitSpec, design_gait
+    t0 = time.perf_counter()
+    res = design_gait(params, GaitSpec.from_params(params, 0.16), [lib.gait("gait1").x_star])
+    return {"gait_design_s": time.perf_counter() - t0, "gait_design_cost": res.cost,
+            "gait_design_evaluations": res.evaluations, "gait_design_feasible": res.feasible}
+
+
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine()}
@@ -118,6 +127,7 @@ def run(params: Params, lib: GaitLibrary, only: list[str] | None = None,
         "jacobian": lambda: bench_jacobian(params, lib),
         "simulate": lambda: bench_simulate(params, lib),
         "transition": lambda: bench_transition(params, lib),
+        "gait_design": lambda: bench_gait_design(params, lib),
     }
     groups.update(extra or {})
     out = {"machine": machine()}

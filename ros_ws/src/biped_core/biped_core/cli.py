@@ -54,6 +54,32 @@ def cmd_gait_check(args) -> None:
     _emit(analysis.gait_check(params, lib, args.gait), args.json)
 
 
+def cmd_gait_design(args) -> None:
+    from .gait_design import GaitSpec, design_library_gait
+    params, lib = _load(args)
+    if args.name in lib.gaits and not args.replace:
+        raise BipedError(f"the library already has a gait {args.name!r} (use --replace)")
+    if not 0.05 <= args.step_length <= 0.35:
+        raise BipedError("--step-length must lie in [0.05, 0.35] m for this robot")
+    names = args.starts or sorted({"gait1", "gait2", min(
+        lib.gaits, key=lambda n: abs(lib.gaits[n].step_length - args.step_length))} &
+        set(lib.gaits))
+    starts = [lib.gait(n).x_star for n in names]
+    spec = GaitSpec.from_params(params, args.step_length, args.speed, args.torque_bound)
+    say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
+    gait = design_library_gait(params, args.name, spec, starts, names, say=say)
+    lib.gaits[args.name] = gait
+    out = args.out or args.library or DEFAULT_LIBRARY_FILE
+    save_library(lib, out)
+    _emit({"name": gait.name, "library": str(out), "step_length": gait.step_length,
+           "speed": gait.speed, "step_duration": gait.step_duration,
+           "cost": gait.design["cost"], "residual": gait.residual,
+           "x_star": gait.x_star.tolist(), "eigenvalues_open_loop": gait.eigenvalues_open_loop,
+           "eigenvalues_closed_loop": gait.closed_loop_eigenvalues,
+           "constraint_margins": gait.design["margins"], "seconds": gait.design["seconds"],
+           "evaluations": gait.design["evaluations"], "starts": names}, args.json)
+
+
 def cmd_library_build(args) -> None:
     from .gait_design import build_library
     from .paths import LIBRARY_SPEC_FILE, read_yaml
@@ -159,11 +185,15 @@ def cmd_transition_simulate(args) -> None:
 
 
 def cmd_reproduce(args) -> None:
-    from .reproduce import reproduce
+    from .reproduce import replace_block, reproduce
     params, lib = _load(args)
     out = Path(args.out)
     reproduce(params, lib, out, progress=lambda m: print(m, file=sys.stderr))
-    print((out / "reproduction.md").read_text())
+    table = (out / "reproduction.md").read_text()
+    print(table)
+    if args.readme:
+        replace_block(Path(args.readme), "reproduction", table)
+        print(f"updated the reproduction table of {args.readme}")
     print(f"figures and tables in {out}/")
 
 
@@ -180,6 +210,30 @@ def cmd_report(args) -> None:
         print(f"report in {args.out}/")
 
 
+def cmd_robustness(args) -> None:
+    params, lib = _load(args)
+    if args.samples < 1 or any(s <= 0 for s in args.sizes):
+        raise BipedError("--samples must be >= 1 and every --sizes value > 0")
+    lib.gait(args.gait)
+    from .gains import check_policy
+    check_policy(args.policy, list(lib.gait(args.gait).gains))
+    data = analysis.robustness_map(params, lib, args.gait, args.policy, tuple(args.sizes),
+                                   args.samples, args.seed, args.steps, args.all_velocities)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "robustness.json").write_text(json.dumps(analysis.jsonable(data), indent=2))
+        analysis.plot_robustness([data], out / "robustness.png")
+        data["plot"] = str(out / "robustness.png")
+
+    def text(d):
+        rows = [f"{d['gait']}, {d['policy']}: size [rad/s] -> fraction converging"]
+        rows += [f"  {p['size']:6.3f}  {p['fraction_converged']:.2f}  ({p['converged']}/"
+                 f"{p['samples']}, falls {p['falls']})" for p in d["per_size"]]
+        return "\n".join(rows)
+    _emit(data, args.json, text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="biped", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -189,6 +243,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = gait.add_parser("list", help="the gaits of the library")
     _common(p)
     p.set_defaults(func=cmd_gait_list)
+    p = gait.add_parser("design", help="design a periodic gait (eq. 10) and add it to the "
+                                       "library")
+    _common(p)
+    p.add_argument("--step-length", type=float, required=True, help="[m]")
+    p.add_argument("--speed", type=float, help="[m/s] (optional)")
+    p.add_argument("--torque-bound", type=float, help="|u| bound [N m] (default: limits.torque)")
+    p.add_argument("--name", required=True)
+    p.add_argument("--starts", nargs="+", help="library gaits to start from (default: gait1, "
+                                               "gait2 and the nearest in step length)")
+    p.add_argument("--out", help="library file to write (default: the --library file)")
+    p.add_argument("--replace", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=cmd_gait_design)
     p = gait.add_parser("check", help="MODEL.md checks for one gait")
     _common(p)
     p.add_argument("--gait", required=True)
@@ -253,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="the paper's tables and figures next to ours")
     _common(p)
     p.add_argument("--out", required=True)
+    p.add_argument("--readme", help="also write the table into this README's reproduction block")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("report", help="a run's report from its MCAP log alone")
@@ -260,6 +328,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("robustness", help="estimate the basin of attraction of a gait")
+    _common(p)
+    p.add_argument("--gait", required=True)
+    p.add_argument("--policy", default="adaptive")
+    p.add_argument("--sizes", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3, 0.5, 0.8])
+    p.add_argument("--samples", type=int, default=24, help="random directions per size")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--steps", type=int, default=30)
+    p.add_argument("--all-velocities", action="store_true", help="perturb dq1..dq8")
+    p.add_argument("--out", help="folder for robustness.json and robustness.png")
+    p.set_defaults(func=cmd_robustness)
 
     p = sub.add_parser("bench", help="benchmarks, printed as JSON")
     p.add_argument("--params")

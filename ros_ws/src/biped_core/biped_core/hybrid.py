@@ -31,7 +31,7 @@ from scipy.optimize import brentq
 
 from .control import Controller, Output
 from .errors import InputError
-from .model import (NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state, theta,
+from .model import (NQ, NU, NX, STANCE_RIGHT, BipedModel, ImpactResult, as_state, theta,
                     theta_dot)
 from .params import Params
 
@@ -55,6 +55,8 @@ class StepSettings:
     record_dt: float | None = None      # also record on this uniform grid (continuous mode)
     theta_stop: float | None = None     # end the step when theta reaches this (no impact)
     impact: bool = True                 # False: ignore the ground (virtual continuation)
+    cost: bool = False                  # also integrate int ||u||^2 dt (continuous mode)
+    max_steps: int = 20000              # solver steps before the step counts as failed
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -93,6 +95,7 @@ class StepRecord:
     output: Output | None = None
     impact: ImpactResult | None = None
     violations: list[str] = field(default_factory=list)
+    torque_integral: float = float("nan")     # int ||u||^2 dt over the step [N^2 m^2 s]
 
     @property
     def peak_torque_per_joint(self) -> np.ndarray:
@@ -131,10 +134,14 @@ class _Event:
 
 
 def _advance(solver, events: Sequence[_Event], g_prev: list[float],
-             on_step: Callable[[float, np.ndarray], None] | None):
+             on_step: Callable[[float, np.ndarray], None] | None, max_steps: int = 10 ** 9):
     """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
+    n = 0
     while solver.status == "running":
         t_old = solver.t
+        n += 1
+        if n > max_steps:
+            raise RuntimeError(f"no progress: {max_steps} solver steps by t = {t_old:.6f} s")
         solver.step()
         if solver.status == "failed":
             raise RuntimeError(f"step size collapsed at t = {t_old:.6f} s")
@@ -167,6 +174,7 @@ class Simulator:
         self.controller = controller
         self.rhs_evals = 0
         self._event_cache: dict = {}
+        self._last_cost = float("nan")
 
     @classmethod
     def from_params(cls, params: Params) -> "Simulator":
@@ -180,6 +188,18 @@ class Simulator:
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
             return np.concatenate((x[NQ:], ctrl.acceleration(output, x)))
+        return rhs
+
+    def closed_loop_cost_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
+        """The closed loop with one more state, the running cost int ||u||^2 dt of eq. (10),
+        so that the cost is integrated to the solver's tolerance (smooth in the gait)."""
+        ctrl = self.controller
+
+        def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+            self.rhs_evals += 1
+            x = y[:NX]
+            u, ddq = ctrl.closed_loop(output, x)
+            return np.concatenate((x[NQ:], ddq, (u @ u,)))
         return rhs
 
     def plant_rhs(self, u: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -259,7 +279,10 @@ class Simulator:
             if us is not None:
                 del us[len(xs):]
                 us += [us[-1] if us else np.zeros(NU)] * (len(xs) - len(us))
-        return self.make_record(x_plus, ts, xs, us, end[2], output, self.rhs_evals - evals0)
+        rec = self.make_record(x_plus, ts, xs, us, end[2], output, self.rhs_evals - evals0)
+        if settings.cost and settings.mode == "continuous":
+            rec.torque_integral = self._last_cost
+        return rec
 
     def make_record(self, x_plus: np.ndarray, ts, xs, us, reason: str | None,
                     output: Output | None, rhs_evals: int = 0) -> StepRecord:
@@ -280,35 +303,38 @@ class Simulator:
     def _continuous(self, x_plus, output, settings, ts, xs):
         events = self._events(settings)
         g_prev = [ev.g(x_plus) for ev in events]
-        solver = DOP853(self.closed_loop_rhs(output), 0.0, x_plus, settings.t_max,
-                        rtol=settings.rtol, atol=settings.atol)
+        if settings.cost:
+            y0, rhs = np.append(x_plus, 0.0), self.closed_loop_cost_rhs(output)
+        else:
+            y0, rhs = x_plus, self.closed_loop_rhs(output)
+        solver = DOP853(rhs, 0.0, y0, settings.t_max, rtol=settings.rtol, atol=settings.atol)
         grid = settings.record_dt
+        self._last_cost = float("nan")
+
+        def record_grid(dense, t_from, t_to):
+            if grid:
+                for k in range(int(np.floor(t_from / grid)) + 1, int(np.floor(t_to / grid)) + 1):
+                    if k * grid < t_to:
+                        ts.append(k * grid)
+                        xs.append(dense(k * grid)[:NX])
 
         def on_step(t, y):
-            if grid:
-                dense = solver.dense_output()
-                n0 = int(np.floor(ts[-1] / grid)) + 1
-                for k in range(n0, int(np.floor(t / grid)) + 1):
-                    if k * grid < t:
-                        ts.append(k * grid)
-                        xs.append(dense(k * grid))
+            record_grid(solver.dense_output() if grid else None, ts[-1], t)
             ts.append(t)
-            xs.append(y.copy())
+            xs.append(y[:NX].copy())
 
-        hit = _advance(solver, events, g_prev, on_step)
+        hit = _advance(solver, events, g_prev, on_step, settings.max_steps)
         if hit is None:
-            return solver.t, solver.y.copy(), (f"no impact within {settings.t_max:.3f} s")
-        ev, te, xe = hit
-        if grid:
-            on_step_dense = solver.dense_output()
-            n0 = int(np.floor(ts[-1] / grid)) + 1
-            for k in range(n0, int(np.floor(te / grid)) + 1):
-                if k * grid < te:
-                    ts.append(k * grid)
-                    xs.append(on_step_dense(k * grid))
+            if settings.cost:
+                self._last_cost = float(solver.y[NX])
+            return solver.t, solver.y[:NX].copy(), (f"no impact within {settings.t_max:.3f} s")
+        ev, te, ye = hit
+        record_grid(solver.dense_output() if grid else None, ts[-1], te)
         ts.append(te)
-        xs.append(xe.copy())
-        return te, xe, ev.name
+        xs.append(ye[:NX].copy())
+        if settings.cost:
+            self._last_cost = float(ye[NX])
+        return te, ye[:NX].copy(), ev.name
 
     def _sampled(self, x_plus, output, settings, ts, xs, us):
         dt = 1.0 / settings.control_rate

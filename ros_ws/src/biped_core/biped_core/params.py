@@ -75,6 +75,16 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class DesignMargins:
+    """Margins the periodic-gait design of eq. (10) keeps from its physical constraints."""
+
+    swing_clearance: float
+    min_normal_force: float
+    min_theta_dot: float
+    min_liftoff_velocity: float
+
+
+@dataclass(frozen=True)
 class Params:
     robot: RobotParams
     control: ControlParams
@@ -82,6 +92,7 @@ class Params:
     transition_delta: float
     transition_torque_envelope: float
     limits: Limits
+    design: DesignMargins
     source: str = field(default="", compare=False)
 
 
@@ -130,8 +141,13 @@ def parse_params(doc: Any, path: str = "<params>") -> Params:
     lim = _section(doc, "limits", path)
     limits = Limits(**{k: _positive(lim, k, f"{path}:limits") for k in
                        ("mu", "torque", "hip_height_min", "step_time_factor")})
+    d = _section(doc, "design", path)
+    design = DesignMargins(**{k: _positive(d, k, f"{path}:design") for k in
+                              ("swing_clearance", "min_normal_force", "min_theta_dot",
+                               "min_liftoff_velocity")})
     return Params(robot, control, feedback, _positive(t, "delta", f"{path}:transition"),
-                  _positive(t, "torque_envelope", f"{path}:transition"), limits, source=path)
+                  _positive(t, "torque_envelope", f"{path}:transition"), limits, design,
+                  source=path)
 
 
 def load_params(path: str | Path | None = None) -> Params:

@@ -177,22 +177,27 @@ def periodicity_residual(sim: Simulator, x: np.ndarray, settings: StepSettings) 
 
 
 def periodic_gait(params: Params, x0: np.ndarray, tol: float = 1e-11, max_iter: int = 12,
-                  step: float = 1e-6, workers: int | None = None) -> FixedPointResult:
+                  step: float = 1e-6, workers: int | None = None,
+                  extra=None) -> FixedPointResult:
     """Newton (Gauss-Newton) solve of P(x; x, 0) = x, x on S, starting from x0.
 
     The family of periodic gaits near x0 has many dimensions: the joint shape q_a, dq_a of
     x^- is free and only the zero dynamics (q2, theta_dot, dq2) and the surface z_sw = 0
     constrain it. The Jacobian of the residual is therefore rank deficient; each iteration
     takes the minimum-norm correction (truncated-SVD pseudo-inverse), which converges
-    quadratically to the periodic gait nearest x0 in that sense.
+    quadratically to the periodic gait nearest x0 in that sense. ``extra(x)`` adds
+    residuals of its own (e.g. a step length) to be zeroed with the periodicity.
     """
     settings = strict_settings()
     sim = Simulator.from_params(params)
     x = np.asarray(x0, dtype=float).copy()
 
+    def geometry(xv: np.ndarray) -> np.ndarray:
+        g = [sim.model.swing_foot(xv[:NQ])[2]]
+        return np.concatenate([g, extra(xv)]) if extra is not None else np.asarray(g)
+
     def residual(xv: np.ndarray) -> np.ndarray:
-        r = periodicity_residual(sim, xv, settings)
-        return np.concatenate([r, [sim.model.swing_foot(xv[:NQ])[2]]])
+        return np.concatenate([periodicity_residual(sim, xv, settings), geometry(xv)])
 
     r = residual(x)
     history = [float(np.linalg.norm(r))]
@@ -209,10 +214,8 @@ def periodic_gait(params: Params, x0: np.ndarray, tol: float = 1e-11, max_iter: 
         for i in range(NX):
             e = np.zeros(NX)
             e[i] = step
-            zp = sim.model.swing_foot((x + e)[:NQ])[2]
-            zm = sim.model.swing_foot((x - e)[:NQ])[2]
-            rp = np.concatenate([out[2 * i] - (x + e), [zp]])
-            rm = np.concatenate([out[2 * i + 1] - (x - e), [zm]])
+            rp = np.concatenate([out[2 * i] - (x + e), geometry(x + e)])
+            rm = np.concatenate([out[2 * i + 1] - (x - e), geometry(x - e)])
             cols.append((rp - rm) / (2 * step))
         J = np.column_stack(cols)
         U, s, Vt = np.linalg.svd(J, full_matrices=False)

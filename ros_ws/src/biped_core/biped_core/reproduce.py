@@ -190,3 +190,13 @@ def markdown(r: dict) -> str:
     rows.append("| xi, gait 2 -> gait 1 | " + ", ".join(f"{v:+.4f}" for v in xi["paper"]) + " | "
                 + ", ".join(f"{v:+.4f}" for v in xi["ours"]) + " |")
     return "\n".join(rows) + "\n"
+
+
+def replace_block(path: Path, name: str, text: str) -> None:
+    """Replace what lies between ``<!-- name:begin -->`` and ``<!-- name:end -->``."""
+    doc = path.read_text()
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    i, j = doc.find(begin), doc.find(end)
+    if i < 0 or j < i:
+        raise ValueError(f"{path} has no {begin} ... {end} block")
+    path.write_text(doc[:i + len(begin)] + "\n" + text.strip() + "\n" + doc[j:])

@@ -10,6 +10,20 @@ published:
     reference: "Yuan, Ge & Gan, section 4: (x^-)_2 = [(q^-)_2, (dq^-)_2]"
     step_length: 0.15      # [m], as printed
     x_minus: [-0.3067, -0.0258, 0.3644, -0.2819, 0.048, 0.0161, -0.4937, 0.2323, -1.2132, -0.4565, 0.0923, 1.097, 0.1255, 0.3955, 2.0201, -3.0]
-transitions:
-  - [gait2, gait1]
-  - [gait1, gait2]
+# One-step transitions: every ordered pair of gaits adjacent in step length.
+transitions: neighbours
+# Designed gaits (eq. 10), in build order: each starts from the first gait named in
+# `starts`, with its zero-dynamics values [q2, theta_dot, dq2] kept within these of its
+# start's, so that neighbours in step length stay reachable by one-step transitions
+# (eq. 26 corrects exactly these values; the roll q2 least easily).
+zero_dynamics_within: [0.002, 0.01, 0.01]
+designed:
+  - {name: L14, step_length: 0.14, starts: [gait2]}
+  - {name: L13, step_length: 0.13, starts: [L14]}
+  - {name: L12, step_length: 0.12, starts: [L13]}
+  # Longer steps lower the cost steeply; half the default search box keeps each gait's
+  # shape near its neighbour's, which the transitions between them need.
+  - {name: L17, step_length: 0.17, starts: [gait1], box_scale: 0.5}
+  - {name: L18, step_length: 0.18, starts: [L17], box_scale: 0.5}
+  - {name: L19, step_length: 0.19, starts: [L18], box_scale: 0.5}
+  - {name: L20, step_length: 0.20, starts: [L19], box_scale: 0.5}

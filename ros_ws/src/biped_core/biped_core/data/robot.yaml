@@ -1,6 +1,6 @@
 # The five-link underactuated 3D biped of Yuan, Ge & Gan (paper section 2), with the
 # structural parameters of Chevallereau, Grizzle & Shih, IEEE T-RO 25(1), 2009,
-# Table I. Conventions: ../../../../../../shared/MODEL.md (kept in the README).
+# Table I. Conventions as in the README (section "Model conventions").
 # This file is the single source of truth for every number below: the core, the
 # nodes and the tests all read it.
 robot:
@@ -33,6 +33,12 @@ transition:
   delta: 1.0e-2               # the delta of eq. (26)
   torque_envelope: 1.1        # |u| during a transition step <= this x the larger nominal peak
                               # |u| of the two gaits (a physical constraint of the xi design)
+
+design:                       # margins of the periodic-gait design of eq. (10)
+  swing_clearance: 0.01       # highest swing-foot point of the step at least this [m]
+  min_normal_force: 5.0       # normal force at least this along the step [N]
+  min_theta_dot: 0.1          # theta_dot at least this along the step [rad/s]
+  min_liftoff_velocity: 0.01  # the old stance foot leaves the ground at least this fast [m/s]
 
 limits:
   mu: 0.7                     # Coulomb friction coefficient of the ground
