@@ -167,6 +167,31 @@ def test_bad_requests_are_rejected_and_change_nothing(tmp_path):
         assert c.sim_status.status == 1                    # still RUNNING
 
 
+def test_multi_hop_transition_over_ros(tmp_path, params, library):
+    """gait2 -> L12 is no neighbour pair: the manager plans gait2, L14, L13, L12, returns the
+    plan, publishes what is left of it in GaitStatus, and walks it hop by hop."""
+    from biped_interfaces.msg import GaitStatus
+    from biped_interfaces.srv import ResetSimulation, TransitionToGait
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False}},
+                                record=False) as (system, c):
+        seen: list[tuple[str, tuple[str, ...]]] = []
+        c.create_subscription(GaitStatus, "/biped/gait_status",
+                              lambda m: seen.append((m.current_gait, tuple(m.plan))), 10)
+        assert c.call("reset", ResetSimulation.Request(gait="gait2"), 30).success
+        assert rosutil.spin_until(c, lambda: c.gait_status is not None)
+        r = c.call("transition_to_gait", TransitionToGait.Request(
+            target_gait="L12", use_transition_controller=True))
+        assert r.accepted, r.message
+        assert list(r.plan) == ["gait2", "L14", "L13", "L12"] and len(r.xi) == 3 * 6
+        assert rosutil.spin_until(c, lambda: c.gait_status.current_gait == "L12" and
+                                  c.gait_status.phase == 0 and c.gait_status.converged, 120)
+        assert c.sim_status.status == 1                    # RUNNING: no fall, no violation
+    gaits = [g for g, _ in seen]
+    visited = [g for i, g in enumerate(gaits) if i == 0 or g != gaits[i - 1]]
+    assert visited == ["gait2", "L14", "L13", "L12"]
+    assert ("gait2", ("L14", "L13", "L12")) in seen and ("L13", ("L12",)) in seen
+
+
 def test_killing_the_controller_gives_a_lockstep_timeout(tmp_path):
     from biped_interfaces.srv import ResetSimulation
     with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False,

@@ -12,7 +12,7 @@ import numpy as np
 from .errors import InputError
 from .gait_design import nominal_step
 from .gains import closed_loop_eigenvalues, dlqr_gains
-from .hybrid import Simulator, StepSettings, settings_from_params
+from .hybrid import Simulator, settings_from_params
 from .library import GaitLibrary, eigen_pairs
 from .model import NQ, NU, NX
 from .params import Params
@@ -185,28 +185,36 @@ def sampled_vs_continuous(params: Params, lib: GaitLibrary, name: str) -> dict:
 
 def transition_experiment(params: Params, lib: GaitLibrary, source: str, target: str,
                           baseline: str | None = None, steps_before: int = 3,
-                          steps_after: int = 20, mode: str = "continuous",
+                          steps_after: int | None = None, mode: str = "continuous",
                           record_dt: float | None = 2e-3, tol: float = 1e-9,
                           policy: str = "adaptive", window: int = 5
                           ) -> tuple[dict, WalkResult]:
     """Section 4: walk the source gait (from its fixed point), request the transition after
-    ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller),
-    ``direct`` or ``naive``."""
+    ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller,
+    through the library's fewest one-step transitions if ``target`` is no neighbour),
+    ``direct`` or ``naive``. ``steps_after`` defaults to 20 per hop. The torque window is
+    the steps from the request to the last gait switch and the ``window`` steps after it."""
     lib.gait(target)
     sim, settings, sup = walk_setup(params, lib, source, policy, mode, tol, record_dt)
-    request = (target, baseline is None, baseline or "direct")
+    path = sup.plan_path(target) if baseline is None else [source, target]
+    if target == source or not path:
+        raise InputError(f"no transition from {source!r} to {target!r} in the library")
+    steps_after = 20 * (len(path) - 1) if steps_after is None else steps_after
     result = walk(sim, sup, sup.x_star(source), steps_before + steps_after, settings,
-                  requests={steps_before: request})
+                  requests={steps_before: (target, baseline is None, baseline or "direct")})
     tgt_star = sup.x_star(target)
     k0 = steps_before                               # the request comes after step k0
-    after = result.steps[k0:]
+    after, plans_after = result.steps[k0:], result.plans[k0:]
     errs = [float(np.linalg.norm(s.x_minus - tgt_star)) for s in after]
     conv = next((i + 1 for i, e in enumerate(errs) if e < params.feedback.convergence_tol), None)
-    win = after[:1 + window]
+    switches = [i for i, pl in enumerate(plans_after)
+                if pl.gait != (plans_after[i - 1].gait if i else source)]
+    win = after[:(switches[-1] if switches else 0) + 1 + window]
     per_joint = np.max([s.peak_torque_per_joint for s in win], axis=0) if win else np.zeros(NU)
     summary = walk_summary(result, sup.x_star, params.feedback.convergence_tol)
     summary.update({
         "source": source, "target": target, "baseline": baseline or "transition_controller",
+        "path": path, "switch_steps": [k0 + 1 + i for i in switches],
         "request_after_step": k0, "transition_step": sup.first_transition_step,
         "steps_to_converge": conv, "error_per_step_after_request": errs,
         "peak_torque": float(np.max(per_joint)), "peak_torque_per_joint": per_joint.tolist(),

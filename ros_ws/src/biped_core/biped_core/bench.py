@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .control import event_output
-from .hybrid import Simulator, StepSettings, settings_from_params
+from .hybrid import Simulator, settings_from_params
 from .library import GaitLibrary
 from .model import NU
 from .params import Params

@@ -175,9 +175,6 @@ def cmd_transition_design(args) -> None:
 
 def cmd_transition_simulate(args) -> None:
     params, lib = _load(args)
-    if lib.transition(args.source, args.target) is None and args.baseline is None:
-        raise BipedError(f"the library has no xi for {args.source} -> {args.target}; run "
-                         f"`biped transition design --from {args.source} --to {args.target} --save`")
     data, _ = analysis.transition_experiment(params, lib, args.source, args.target,
                                              baseline=args.baseline, mode=args.mode,
                                              steps_after=args.steps)
@@ -313,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="source", required=True)
     p.add_argument("--to", dest="target", required=True)
     p.add_argument("--baseline", choices=("direct", "naive"))
-    p.add_argument("--steps", type=int, default=20, help="steps after the request")
+    p.add_argument("--steps", type=int, help="steps after the request (default: 20 per hop)")
     p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
     p.set_defaults(func=cmd_transition_simulate)
 

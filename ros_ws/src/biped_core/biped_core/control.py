@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg.lapack import dgesv
 
 from .bezier import Bezier, Bump, bezier_between, shaping_bump, transition_bump
-from .model import NQ, NU, BipedModel, B
+from .model import NQ, NU, BipedModel
 from .params import ControlParams
 
 OUTPUT_KINDS = ("event", "transition", "nominal")

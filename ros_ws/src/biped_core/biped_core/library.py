@@ -9,7 +9,6 @@ Every entry says whether it is ``published`` or ``designed``; computed values si
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,9 +18,9 @@ import yaml
 
 from .errors import ConfigError, UnknownGaitError
 from .model import NU, NX
-from .params import DATA_DIR
+from .params import number_field
+from .paths import DEFAULT_LIBRARY_FILE, read_yaml
 
-DEFAULT_LIBRARY_FILE = DATA_DIR / "gait_library.yaml"
 FORMAT = "biped-gait-library"
 VERSION = 1
 SOURCES = ("published", "designed")
@@ -114,18 +113,6 @@ def _matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
     return arr
 
 
-def _number(sec: dict, key: str, where: str) -> float:
-    if key not in sec:
-        raise ConfigError(f"{where}: missing field '{key}'")
-    try:
-        val = float(sec[key])
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}.{key}: expected a number, got {sec[key]!r}") from None
-    if not math.isfinite(val):
-        raise ConfigError(f"{where}.{key}: not finite")
-    return val
-
-
 def _require(sec: dict, key: str, where: str) -> Any:
     if not isinstance(sec, dict) or key not in sec:
         raise ConfigError(f"{where}: missing field '{key}'")
@@ -148,7 +135,7 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
     if sampled:
         sampled["x_star"] = _vector(_require(sampled, "x_star", f"{cw}.sampled"), NX,
                                     f"{cw}.sampled.x_star")
-        sampled["control_rate"] = _number(sampled, "control_rate", f"{cw}.sampled")
+        sampled["control_rate"] = number_field(sampled, "control_rate", f"{cw}.sampled")
     if source == "published":
         _vector(_require(published, "x_minus", f"{where}.published"), NX,
                 f"{where}.published.x_minus")
@@ -156,11 +143,11 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
         name=name, source=source,
         x_star=_vector(_require(comp, "x_star", cw), NX, f"{cw}.x_star"),
         x_plus=_vector(_require(comp, "x_plus", cw), NX, f"{cw}.x_plus"),
-        residual=_number(comp, "residual", cw),
-        step_length=_number(comp, "step_length", cw),
-        step_width=_number(comp, "step_width", cw),
-        step_duration=_number(comp, "step_duration", cw),
-        speed=_number(comp, "speed", cw),
+        residual=number_field(comp, "residual", cw),
+        step_length=number_field(comp, "step_length", cw),
+        step_width=number_field(comp, "step_width", cw),
+        step_duration=number_field(comp, "step_duration", cw),
+        speed=number_field(comp, "speed", cw),
         published=published,
         eigenvalues_open_loop=list(comp.get("eigenvalues_open_loop") or []),
         gains=gains,
@@ -199,14 +186,7 @@ def parse_library(doc: Any, path: str = "<library>") -> GaitLibrary:
 def load_library(path: str | Path | None = None) -> GaitLibrary:
     """Read a gait library (default: the shipped ``gait_library.yaml``)."""
     p = Path(path) if path is not None else DEFAULT_LIBRARY_FILE
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read gait library {p}: {exc.strerror}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"gait library {p}: not valid YAML: {exc}") from None
+    doc = read_yaml(p, "gait library")
     return parse_library(doc, str(p))
 
 

@@ -8,16 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .errors import ConfigError
-
-DATA_DIR = Path(str(resources.files("biped_core") / "data")).resolve()
-DEFAULT_PARAMS_FILE = DATA_DIR / "robot.yaml"
+from .paths import DEFAULT_PARAMS_FILE, read_yaml
 
 
 @dataclass(frozen=True)
@@ -103,14 +98,22 @@ def _section(doc: dict, name: str, path: str) -> dict:
     return sec
 
 
-def _positive(sec: dict, key: str, where: str, allow_zero: bool = False) -> float:
+def number_field(sec: dict, key: str, where: str) -> float:
+    """The finite number ``sec[key]`` of a data file, or a ConfigError naming it."""
     if key not in sec:
         raise ConfigError(f"{where}: missing field '{key}'")
     try:
         val = float(sec[key])
     except (TypeError, ValueError):
         raise ConfigError(f"{where}.{key}: expected a number, got {sec[key]!r}") from None
-    if not math.isfinite(val) or val < 0 or (val == 0 and not allow_zero):
+    if not math.isfinite(val):
+        raise ConfigError(f"{where}.{key}: not finite")
+    return val
+
+
+def _positive(sec: dict, key: str, where: str, allow_zero: bool = False) -> float:
+    val = number_field(sec, key, where)
+    if val < 0 or (val == 0 and not allow_zero):
         raise ConfigError(f"{where}.{key}: expected a positive finite number, got {val!r}")
     return val
 
@@ -153,12 +156,5 @@ def parse_params(doc: Any, path: str = "<params>") -> Params:
 def load_params(path: str | Path | None = None) -> Params:
     """Read a parameter file (default: the shipped ``robot.yaml``)."""
     p = Path(path) if path is not None else DEFAULT_PARAMS_FILE
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read parameter file {p}: {exc.strerror}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    doc = read_yaml(p, "parameter file")
     return parse_params(doc, str(p))

@@ -1,14 +1,17 @@
 """Locations of the data files shipped with the package."""
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from .errors import ConfigError
-from .params import DATA_DIR
 
+DATA_DIR = Path(str(resources.files("biped_core") / "data")).resolve()
+DEFAULT_PARAMS_FILE = DATA_DIR / "robot.yaml"
+DEFAULT_LIBRARY_FILE = DATA_DIR / "gait_library.yaml"
 LIBRARY_SPEC_FILE = DATA_DIR / "gait_library_spec.yaml"
 PAPER_RESULTS_FILE = DATA_DIR / "paper_results.yaml"
 

@@ -187,8 +187,12 @@ def markdown(r: dict) -> str:
         rows.append(f"| {label}: max friction ratio / min normal force [N] | - | "
                     f"{b['max_friction_ratio']:.3f} / {b['min_normal_force']:.1f} |")
     xi = r["transition_xi"]
-    rows.append("| xi, gait 2 -> gait 1 | " + ", ".join(f"{v:+.4f}" for v in xi["paper"]) + " | "
-                + ", ".join(f"{v:+.4f}" for v in xi["ours"]) + " |")
+    def vec(v):
+        return ", ".join(f"{a:+.4f}" for a in v)
+    rows.append(f"| xi, gait 2 -> gait 1 (shipped, with the torque envelope) | {vec(xi['paper'])} | "
+                f"{vec(xi['ours'])} |")
+    rows.append(f"| xi, gait 2 -> gait 1, no torque bound (the paper's problem) | "
+                f"{vec(xi['paper'])} | {vec(xi['ours_no_torque_bound'])} |")
     return "\n".join(rows) + "\n"
 
 
