@@ -18,7 +18,7 @@ try:
     from sensor_msgs.msg import JointState
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import run_node
+    from biped_bringup.nodeutil import lockstep_node, run_node
     from biped_core.errors import BipedError
     from biped_core.hybrid import Plant, Simulator, TickResult, settings_from_params
     from biped_core.library import load_library
@@ -33,7 +33,6 @@ except ImportError as exc:                           # pragma: no cover - a user
              f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
              f"start the system with `biped-ros launch`.")
 
-PROF = {}
 MODE_NAMES = {v: k for k, v in T.MODE_TO_MSG.items()}
 
 
@@ -79,7 +78,9 @@ class SimNode(Node):
         self.pub_status = T.publisher(self, T.SIM_STATUS)
         self.pub_clock = T.publisher(self, T.CLOCK, lean=True)
         self.pub_joints = T.publisher(self, T.JOINT_STATES, lean=True)
-        T.subscription(self, T.TORQUE, self.on_torque, lean=True)
+        # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
+        self.lockstep_node = lockstep_node(f"{T.SIM_NODE}_lockstep")
+        T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True)
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_service(ApplyPush, "~/push", self.on_push)
         self.create_service(Trigger, "~/resume", self.on_resume)
@@ -189,10 +190,8 @@ class SimNode(Node):
             self.plant.push(self.pending_push)
             self.pending_push = None
         step = self.plant.step
-        _t0 = time.monotonic()
         try:
             res: TickResult = self.plant.tick(u)
-            PROF.setdefault("tick", []).append(time.monotonic() - _t0)
         except BipedError as exc:
             # A NaN or out-of-range torque is not applied; the tick waits for a valid one.
             self.status(SimStatus.CONSTRAINT_VIOLATED, f"rejected torque command: {exc}")
@@ -217,9 +216,7 @@ class SimNode(Node):
                 return
             self.finish_impact(*args)
             return
-        _t1 = time.monotonic()
         self.publish_state()
-        PROF.setdefault("publish", []).append(time.monotonic() - _t1)
 
     def finish_impact(self, step, x_minus, impact, record, gait, mode) -> None:
         self.publish_impact(step, x_minus, impact, record, gait, mode)
@@ -244,7 +241,6 @@ class SimNode(Node):
         self.tick_work.append(time.monotonic() - t0)
 
     def write_stats(self) -> None:
-        print({k: 1e6 * float(np.median(v)) for k, v in PROF.items()}, file=sys.stderr)
         if not self.stats_file or not self.tick_work:
             return
         import json

@@ -15,7 +15,7 @@ try:
     from rclpy.node import Node
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import run_node
+    from biped_bringup.nodeutil import lockstep_node, run_node
     from biped_core.control import Controller, Output
     from biped_core.errors import BipedError
     from biped_core.model import BipedModel
@@ -39,8 +39,11 @@ class ControllerNode(Node):
         self.outputs: dict[int, Output] = {}
         self.pending = None
         self.pub = T.publisher(self, T.TORQUE, lean=True)
-        T.subscription(self, T.STATE, self.on_state, lean=True)
-        T.subscription(self, T.STEP_COMMAND, self.on_step_command)
+        # The 1 kHz states (and the step commands they wait for) are served by a bare node
+        # of their own (nodeutil).
+        self.lockstep_node = lockstep_node(f"{T.CONTROLLER_NODE}_lockstep")
+        T.subscription(self.lockstep_node, T.STATE, self.on_state, lean=True)
+        T.subscription(self.lockstep_node, T.STEP_COMMAND, self.on_step_command)
 
     def on_step_command(self, msg) -> None:
         try:

@@ -168,9 +168,11 @@ def cmd_replay(args) -> int:
     return 0
 
 
-def ros_bench(scenario: Path | None = None) -> dict:
+def ros_bench(scenario: Path | None = None, runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us: the demo scenario at the control rate, measured by
-    the simulator's own wall clock (the launcher's start-up excluded)."""
+    the simulator's own wall clock (the launcher's start-up excluded). The median of
+    ``runs`` runs (this machine is shared, single runs scatter by about 10 %), each listed."""
+    import statistics
     import subprocess
     import tempfile
     from biped_bringup.launcher import ros_env
@@ -180,16 +182,25 @@ def ros_bench(scenario: Path | None = None) -> dict:
         scenario = Path(get_package_share_directory("biped_bringup")) / "config" / \
             "demo_scenario.yaml"
     domain = 200 + os.getpid() % 30
-    with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.run([sys.executable, "-m", "biped_bringup.cli", "launch", "--scenario",
-                               str(scenario), "--out", tmp, "--domain-id", str(domain)],
-                              env=ros_env(domain), capture_output=True, text=True, timeout=600)
-        if proc.returncode != 0:
-            raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}{proc.stderr[-500:]}")
-        stats = json.loads((Path(tmp) / "sim_stats.json").read_text())
-    return {"ros_lockstep_rtf": stats["real_time_factor"], "ros_tick_us": stats["ros_tick_us"],
-            "ros_tick_round_trip_us": stats["tick_round_trip_us_median"],
-            "ros_tick_sim_work_us": stats["tick_work_us_median"], "ros_ticks": stats["ticks"]}
+    all_stats = []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            proc = subprocess.run([sys.executable, "-m", "biped_bringup.cli", "launch",
+                                   "--scenario", str(scenario), "--out", tmp, "--domain-id",
+                                   str(domain)], env=ros_env(domain), capture_output=True,
+                                  text=True, timeout=600)
+            if proc.returncode != 0:
+                raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}"
+                                   f"{proc.stderr[-500:]}")
+            all_stats.append(json.loads((Path(tmp) / "sim_stats.json").read_text()))
+
+    def median(key: str) -> float:
+        return statistics.median(st[key] for st in all_stats)
+    return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
+            "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in all_stats],
+            "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
+            "ros_tick_sim_work_us": median("tick_work_us_median"),
+            "ros_ticks": all_stats[0]["ticks"]}
 
 
 def cmd_bench(args) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 from typing import Callable
 
 import rclpy
@@ -15,6 +16,42 @@ from biped_core.errors import BipedError
 
 def _interrupt(_signum, _frame):
     raise KeyboardInterrupt
+
+
+COLD_PERIOD = 0.005     # [s] how often the lockstep loop also serves the node's other entities
+
+
+def lockstep_node(name: str) -> "rclpy.node.Node":
+    """A bare node for a process's 1 kHz lockstep subscriptions: no parameter services, no
+    rosout, and the QoS-event handler of its parameter-event publisher dropped, so that its
+    wait set holds little more than those subscriptions."""
+    from rclpy.node import Node
+    hot = Node(name, start_parameter_services=False, enable_rosout=False)
+    for waitable in list(hot.waitables):
+        hot.remove_waitable(waitable)
+    return hot
+
+
+def spin_lockstep(hot, node) -> None:
+    """Spin ``hot`` (the lockstep subscriptions) on every wake-up and ``node`` (services,
+    timers, parameters, other topics) at most every ``COLD_PERIOD``, in this one thread.
+
+    rclpy's executor rebuilds its wait set from every entity of its nodes on each wake-up;
+    with a node's parameter services, QoS-event handlers and services that is most of a
+    1 kHz tick's budget. (rclpy's experimental EventsExecutor would avoid it, but in this
+    build of the wheels it spins a core at 100 % while idle.)"""
+    from rclpy.executors import SingleThreadedExecutor
+    fast, slow = SingleThreadedExecutor(), SingleThreadedExecutor()
+    fast.add_node(hot)
+    slow.add_node(node)
+    context = node.context
+    next_slow = 0.0
+    while context.ok():
+        fast.spin_once(timeout_sec=COLD_PERIOD)
+        now = time.monotonic()
+        if now >= next_slow:
+            slow.spin_once(timeout_sec=0.0)
+            next_slow = now + COLD_PERIOD
 
 
 def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
@@ -43,9 +80,11 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
             import cProfile
             profiler = cProfile.Profile()
             profiler.enable()
-        # rclpy's experimental EventsExecutor spins a core at 100 % while idle in this
-        # build of the wheels, so the plain single-threaded executor it is.
-        rclpy.spin(node)
+        hot = getattr(node, "lockstep_node", None)
+        if hot is None:
+            rclpy.spin(node)
+        else:
+            spin_lockstep(hot, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BipedError as exc:
@@ -59,6 +98,9 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            hot = getattr(node, "lockstep_node", None)
+            if hot is not None:
+                hot.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     if code:
