@@ -77,3 +77,17 @@ def test_state_of_wrong_length_and_nan_are_clear_errors():
                              nan_state, check=False), "NaN")
     assert_clean_error(biped("simulate", "--gait", "gait1", "--perturb-velocity", "nan",
                              check=False), "finite")
+
+
+def test_robustness_command_compares_policies_and_plots(tmp_path):
+    out = tmp_path / "robust"
+    data = json.loads(biped("robustness", "--gait", "gait1", "--policy", "adaptive", "none",
+                            "--sizes", "0.02", "--samples", "2", "--steps", "12", "--json",
+                            "--out", str(out)).stdout)
+    assert [m["policy"] for m in data["maps"]] == ["adaptive", "none"]
+    adaptive, none = data["maps"]
+    assert adaptive["fraction_converged"] == [1.0]     # 0.02 rad/s is well inside the basin
+    assert none["fraction_converged"] == [0.0]         # the open-loop map is unstable
+    assert (out / "robustness.png").stat().st_size > 0
+    bad = biped("robustness", "--gait", "gait1", "--policy", "K9", check=False)
+    assert bad.returncode == 2 and "K9" in bad.stderr and "Traceback" not in bad.stderr

@@ -240,7 +240,8 @@ def _robust_init(params: Params, lib: GaitLibrary, gait: str, policy: str, steps
                    sim=Simulator.from_params(params))
 
 
-def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None]:
+def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None, str | None]:
+    """(converged, steps to converge, fall, first physical-constraint violation) of one start."""
     p, lib, gait = _ROBUST["params"], _ROBUST["lib"], _ROBUST["gait"]
     settings = settings_from_params(p, lib.gait(gait).step_duration, rtol=1e-9, atol=1e-9)
     sup = GaitSupervisor(lib, gait, _ROBUST["policy"], p.feedback.algorithm_epsilon,
@@ -248,7 +249,9 @@ def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None]:
     res = walk(_ROBUST["sim"], sup, x0, _ROBUST["steps"], settings, stop_when_converged=True)
     errs = res.errors(sup.x_star)
     conv = next((i + 1 for i, e in enumerate(errs) if e < p.feedback.convergence_tol), None)
-    return conv is not None and res.fell is None, conv, res.fell
+    violation = next((f"step {k}: {v[0]}" for k, rec in enumerate(res.steps, 1)
+                      if (v := rec.constraint_violations(p.limits.mu))), None)
+    return conv is not None and res.fell is None and violation is None, conv, res.fell, violation
 
 
 def robustness_map(params: Params, lib: GaitLibrary, gait: str, policy: str = "adaptive",
@@ -257,7 +260,9 @@ def robustness_map(params: Params, lib: GaitLibrary, gait: str, policy: str = "a
                    workers: int | None = None) -> dict:
     """Estimate the basin of attraction: for each size s, ``samples`` random directions d
     (seeded) in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1),
-    walk up to ``steps`` steps, and count the starts that converge (2e-6) without falling."""
+    walk up to ``steps`` steps, and count the starts that converge (2e-6) without falling
+    and without breaking a physical constraint on any step (``StepRecord.
+    constraint_violations``: a walk through the floor or on a lifting foot is no walk)."""
     import multiprocessing as mp
     import os
     from concurrent.futures import ProcessPoolExecutor
@@ -283,6 +288,7 @@ def robustness_map(params: Params, lib: GaitLibrary, gait: str, policy: str = "a
         per_size.append({"size": s, "fraction_converged": len(ok) / len(rs),
                          "converged": len(ok), "samples": len(rs),
                          "falls": sum(1 for r in rs if r[2]),
+                         "constraint_violations": sum(1 for r in rs if r[3] and not r[2]),
                          "median_steps_to_converge": float(np.median([r[1] for r in ok]))
                          if ok else None})
     return {"gait": gait, "policy": policy, "seed": seed, "steps": steps,

@@ -211,22 +211,27 @@ def cmd_robustness(args) -> None:
     params, lib = _load(args)
     if args.samples < 1 or any(s <= 0 for s in args.sizes):
         raise BipedError("--samples must be >= 1 and every --sizes value > 0")
-    lib.gait(args.gait)
     from .gains import check_policy
-    check_policy(args.policy, list(lib.gait(args.gait).gains))
-    data = analysis.robustness_map(params, lib, args.gait, args.policy, tuple(args.sizes),
-                                   args.samples, args.seed, args.steps, args.all_velocities)
+    for policy in args.policy:
+        check_policy(policy, list(lib.gait(args.gait).gains))
+    maps = [analysis.robustness_map(params, lib, args.gait, policy, tuple(args.sizes),
+                                    args.samples, args.seed, args.steps, args.all_velocities)
+            for policy in args.policy]
+    data = {"gait": args.gait, "seed": args.seed, "maps": maps}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "robustness.json").write_text(json.dumps(analysis.jsonable(data), indent=2))
-        analysis.plot_robustness([data], out / "robustness.png")
+        analysis.plot_robustness(maps, out / "robustness.png")
         data["plot"] = str(out / "robustness.png")
 
     def text(d):
-        rows = [f"{d['gait']}, {d['policy']}: size [rad/s] -> fraction converging"]
-        rows += [f"  {p['size']:6.3f}  {p['fraction_converged']:.2f}  ({p['converged']}/"
-                 f"{p['samples']}, falls {p['falls']})" for p in d["per_size"]]
+        rows = []
+        for m in d["maps"]:
+            rows.append(f"{m['gait']}, {m['policy']}: size [rad/s] -> fraction converging")
+            rows += [f"  {p['size']:6.3f}  {p['fraction_converged']:.2f}  ({p['converged']}/"
+                     f"{p['samples']}; falls {p['falls']}, constraint violations "
+                     f"{p['constraint_violations']})" for p in m["per_size"]]
         return "\n".join(rows)
     _emit(data, args.json, text)
 
@@ -329,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robustness", help="estimate the basin of attraction of a gait")
     _common(p)
     p.add_argument("--gait", required=True)
-    p.add_argument("--policy", default="adaptive")
+    p.add_argument("--policy", nargs="+", default=["adaptive"],
+                   help="one or more of adaptive, K1..K4, none (one curve each)")
     p.add_argument("--sizes", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3, 0.5, 0.8])
     p.add_argument("--samples", type=int, default=24, help="random directions per size")
     p.add_argument("--seed", type=int, default=1)

@@ -94,7 +94,6 @@ class StepRecord:
     rhs_evals: int
     output: Output | None = None
     impact: ImpactResult | None = None
-    violations: list[str] = field(default_factory=list)
     torque_integral: float = float("nan")     # int ||u||^2 dt over the step [N^2 m^2 s]
 
     @property
@@ -124,6 +123,21 @@ class StepRecord:
         """Lowest swing-foot height over the middle 90 % of the step [m] (must be > 0)."""
         inner = (self.t > 0.05 * self.duration) & (self.t < 0.95 * self.duration)
         return float(np.min(self.z_sw[inner])) if np.any(inner) else float("nan")
+
+    def constraint_violations(self, mu: float) -> list[str]:
+        """The physical constraints this step breaks: the stance foot lifting off (F_n <= 0)
+        or slipping (|F_t| > mu F_n), the swing foot through the ground before the impact,
+        and no lift-off after it (when ``impact`` is set)."""
+        out = []
+        if self.min_normal_force <= 0:
+            out.append(f"normal force {self.min_normal_force:.3g} N <= 0")
+        elif self.max_friction_ratio > mu:
+            out.append(f"friction ratio {self.max_friction_ratio:.3g} > mu = {mu:g}")
+        if self.min_interior_swing_height < 0:
+            out.append(f"swing foot {self.min_interior_swing_height:.3g} m below the ground")
+        if self.impact is not None and self.impact.liftoff_velocity <= 0:
+            out.append(f"no lift-off after the impact ({self.impact.liftoff_velocity:.3g} m/s)")
+        return out
 
 
 class _Event:
