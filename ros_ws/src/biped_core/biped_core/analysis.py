@@ -236,17 +236,15 @@ _ROBUST: dict = {}
 
 
 def _robust_init(params: Params, lib: GaitLibrary, gait: str, policy: str, steps: int) -> None:
-    _ROBUST.update(params=params, lib=lib, gait=gait, policy=policy, steps=steps,
-                   sim=Simulator.from_params(params))
+    _ROBUST.update(params=params, lib=lib, gait=gait, policy=policy, steps=steps)
 
 
 def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None, str | None]:
     """(converged, steps to converge, fall, first physical-constraint violation) of one start."""
-    p, lib, gait = _ROBUST["params"], _ROBUST["lib"], _ROBUST["gait"]
-    settings = settings_from_params(p, lib.gait(gait).step_duration, rtol=1e-9, atol=1e-9)
-    sup = GaitSupervisor(lib, gait, _ROBUST["policy"], p.feedback.algorithm_epsilon,
-                         p.feedback.convergence_tol)
-    res = walk(_ROBUST["sim"], sup, x0, _ROBUST["steps"], settings, stop_when_converged=True)
+    p = _ROBUST["params"]
+    sim, settings, sup = walk_setup(p, _ROBUST["lib"], _ROBUST["gait"], _ROBUST["policy"],
+                                    "continuous", 1e-9, None)
+    res = walk(sim, sup, x0, _ROBUST["steps"], settings, stop_when_converged=True)
     errs = res.errors(sup.x_star)
     conv = next((i + 1 for i, e in enumerate(errs) if e < p.feedback.convergence_tol), None)
     violation = next((f"step {k}: {v[0]}" for k, rec in enumerate(res.steps, 1)
