@@ -22,7 +22,8 @@ try:
     from biped_core.errors import BipedError
     from biped_core.hybrid import Plant, Simulator, TickResult, settings_from_params
     from biped_core.library import load_library
-    from biped_core.model import NQ, PHYSICAL_JOINTS, as_state, physical_joints, to_model_axes
+    from biped_core.model import (NQ, PHYSICAL_JOINTS, as_state, physical_joints, theta,
+                                  to_model_axes)
     from biped_core.params import load_params
     from biped_core.supervisor import GaitSupervisor, walk
     from biped_interfaces.msg import HybridState, ImpactEvent, SimStatus
@@ -58,6 +59,7 @@ class SimNode(Node):
                                               "publish /joint_states every n ticks"))
         self.clock_every = max(1, param("clock_every", 10, "publish /clock every n ticks "
                                         "(HybridState stamps carry every tick's time)"))
+        self.max_push = param("max_push_impulse", 5.0, "largest |impulse| ~/push accepts [N s]")
         self.stop_on_violation = param("stop_on_violation", False,
                                        "stop the run at a constraint violation")
         rate = param("control_rate", 0.0, "tick rate [Hz] (0: the parameter file's)")
@@ -153,7 +155,7 @@ class SimNode(Node):
         msg.step_start = p.step_time == 0.0
         msg.q = p.x[:NQ]
         msg.dq = p.x[NQ:]
-        msg.theta = float(-p.x[0] - 0.5 * p.x[2])
+        msg.theta = float(theta(p.x[:NQ]))
         self.waiting_since = time.monotonic()
         self.pub_state.publish(msg)
         if self.tick_count % self.clock_every == 0 or msg.step_start:
@@ -306,9 +308,9 @@ class SimNode(Node):
 
     def on_push(self, req, resp):
         imp = np.asarray(req.impulse, dtype=float)
-        if not np.all(np.isfinite(imp)) or np.linalg.norm(imp) > 5.0:
+        if not np.all(np.isfinite(imp)) or np.linalg.norm(imp) > self.max_push:
             resp.success = False
-            resp.message = "impulse must be finite and at most 5 N s"
+            resp.message = f"impulse must be finite and at most {self.max_push:g} N s"
             return resp
         if not self.running:
             resp.success, resp.message = False, "the simulation is not running"

@@ -13,4 +13,5 @@ biped_sim_node:
     joint_state_every: 10      # publish /joint_states every n ticks
     clock_every: 10            # publish /clock every n ticks (and at every step start)
     stop_on_violation: false   # stop at a normal-force or friction-cone violation
+    max_push_impulse: 5.0      # largest |impulse| ~/push accepts [N s]
     control_rate: 0.0          # [Hz] tick rate (0: control_rate of the parameter file)

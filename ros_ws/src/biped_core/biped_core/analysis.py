@@ -252,8 +252,11 @@ def _robust_task(x0: np.ndarray) -> tuple[bool, int | None, str | None, str | No
     return conv is not None and res.fell is None and violation is None, conv, res.fell, violation
 
 
+ROBUSTNESS_SIZES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)     # perturbation sizes [rad/s]
+
+
 def robustness_map(params: Params, lib: GaitLibrary, gait: str, policy: str = "adaptive",
-                   sizes=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8), samples: int = 24, seed: int = 1,
+                   sizes=ROBUSTNESS_SIZES, samples: int = 24, seed: int = 1,
                    steps: int = 30, all_velocities: bool = False,
                    workers: int | None = None) -> dict:
     """Estimate the basin of attraction: for each size s, ``samples`` random directions d

@@ -336,7 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gait", required=True)
     p.add_argument("--policy", nargs="+", default=["adaptive"],
                    help="one or more of adaptive, K1..K4, none (one curve each)")
-    p.add_argument("--sizes", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3, 0.5, 0.8])
+    p.add_argument("--sizes", type=float, nargs="+", default=list(analysis.ROBUSTNESS_SIZES),
+                   help="perturbation sizes [rad/s]")
     p.add_argument("--samples", type=int, default=24, help="random directions per size")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--steps", type=int, default=30)

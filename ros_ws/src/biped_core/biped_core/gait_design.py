@@ -11,10 +11,11 @@ from .control import event_output
 from .gains import closed_loop_eigenvalues, dlqr_gains
 from .hybrid import Simulator, StepRecord, StepSettings
 from .library import Gait, eigen_pairs
-from .model import NU, ImpactResult
+from .model import NQ, NU, ImpactResult, theta_dot
 from .errors import BipedError
 from .params import Params
 from .poincare import Linearization, closed_loop_fixed_point, jacobians, strict_settings
+from .transition import zero_dynamics_values
 
 
 @dataclass(frozen=True)
@@ -177,10 +178,8 @@ class GaitSpec:
 
     def near_gait(self, x_minus: np.ndarray, tol) -> "GaitSpec":
         """This spec with the zero dynamics of x^- kept within ``tol`` of ``x_minus``'s."""
-        from dataclasses import replace as _replace
-        from .transition import zero_dynamics_values
-        return _replace(self, near=tuple(zero_dynamics_values(x_minus)),
-                        near_tol=tuple(float(t) for t in np.broadcast_to(tol, 3)))
+        return replace(self, near=tuple(zero_dynamics_values(x_minus)),
+                       near_tol=tuple(float(t) for t in np.broadcast_to(tol, 3)))
 
 
 CONSTRAINT_NAMES = ("normal force", "friction cone", "swing foot above ground",
@@ -207,7 +206,6 @@ def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec,
     sixteen components, thirteen of which are then equal by construction or redundant
     with z on S) keep the constraint Jacobian of full rank.
     """
-    from .model import NQ, theta_dot
     st = StepSettings(rtol=rtol, atol=rtol, t_max=1.0, record_dt=2e-3, cost=True,
                       max_steps=2000)
     foot = sim.model.swing_foot(z[:NQ])
@@ -218,7 +216,6 @@ def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec,
     n_eq = 6 if spec.speed is not None else 5
     if chk is None or not chk.step.impacted:
         return GaitEvaluation(1e6, np.full(n_eq, 1.0), -np.ones(len(CONSTRAINT_NAMES)), False)
-    from .transition import zero_dynamics_values
     near = 1.0 if spec.near is None else 1.0 - float(np.max(
         np.abs(zero_dynamics_values(z) - np.asarray(spec.near)) / np.asarray(spec.near_tol)))
     rec, imp = chk.step, chk.impact
@@ -227,14 +224,12 @@ def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec,
           foot[2], foot[0] - spec.step_length]
     if spec.speed is not None:
         eq.append(spec.step_length / rec.duration - spec.speed)
-    grf = rec.grf
-    fn = np.maximum(grf[:, 2], 1e-9)
     ineq = np.array([
         rec.min_normal_force - spec.min_normal_force,
-        spec.mu - float(np.max(np.hypot(grf[:, 0], grf[:, 1]) / fn)),
+        spec.mu - rec.max_friction_ratio,
         rec.min_interior_swing_height,
         rec.swing_clearance - spec.swing_clearance,
-        float(np.min([theta_dot(x[NQ:]) for x in rec.x])) - spec.min_theta_dot,
+        rec.min_theta_dot - spec.min_theta_dot,
         imp.liftoff_velocity - spec.min_liftoff_velocity,
         spec.torque_bound - rec.peak_torque,
         near,
@@ -303,11 +298,9 @@ def design_gait(params: Params, spec: GaitSpec, starts: list[np.ndarray],
     workers = workers or os.cpu_count() or 1
     sim = Simulator.from_params(params)
 
-    def geometry(s: Simulator, x: np.ndarray) -> np.ndarray:
-        """Step length (and speed) residuals, zeroed with the periodicity when polishing."""
-        from .model import NQ
-        r = [s.model.swing_foot(x[:NQ])[0] - spec.step_length]
-        return np.asarray(r)
+    def step_length_residual(x: np.ndarray) -> np.ndarray:
+        """Zeroed together with the periodicity by the final Newton polish."""
+        return np.array([sim.model.swing_foot(x[:NQ])[0] - spec.step_length])
     ctx = mp.get_context("fork")
     count = [0]
     best: DesignResult | None = None
@@ -362,7 +355,7 @@ def design_gait(params: Params, spec: GaitSpec, starts: list[np.ndarray],
                                options={"maxiter": maxiter, "ftol": 1e-7}, callback=report)
                 try:
                     fp = periodic_gait(params, np.asarray(res.x, float), workers=workers,
-                                       extra=lambda x: geometry(sim, x))
+                                       extra=step_length_residual)
                 except Exception as exc:        # noqa: BLE001 - a start that does not polish
                     say(f"start {i + 1}: polishing failed ({exc})")
                     break

@@ -114,6 +114,11 @@ class StepRecord:
         return float(np.max(np.hypot(self.grf[:, 0], self.grf[:, 1]) / fn))
 
     @property
+    def min_theta_dot(self) -> float:
+        """Lowest theta_dot over the step [rad/s] (must stay > 0: the robot walks forward)."""
+        return float(np.min([theta_dot(xi[NQ:]) for xi in self.x]))
+
+    @property
     def swing_clearance(self) -> float:
         """Largest swing-foot height over the step [m]."""
         return float(np.max(self.z_sw))
