@@ -40,6 +40,7 @@ demo: setup
 	$(ENV) biped-ros launch --scenario $(DEMO_SCENARIO) --out runs/$$(date +%Y%m%d-%H%M%S) --report
 
 test: setup
+	$(ENV) ruff check .
 	$(ENV) python -m pytest -q tests
 
 bench: setup

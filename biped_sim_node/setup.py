@@ -17,7 +17,8 @@ setup(
     zip_safe=False,
     maintainer="Biped gait-transition maintainers",
     maintainer_email="maintainers@biped-gait-transition.org",
-    description="The plant: integrates the hybrid dynamics of the 3D biped in lockstep with the controller, detects impacts, falls and constraint violations.",
+    description=("The plant: integrates the hybrid dynamics of the 3D biped in lockstep with "
+                 "the controller, detects impacts, falls and constraint violations."),
     license="Apache-2.0",
     entry_points={"console_scripts": ["biped_sim_node = biped_sim_node.node:main"]},
 )

@@ -17,7 +17,8 @@ setup(
     zip_safe=False,
     maintainer="Biped gait-transition maintainers",
     maintainer_email="maintainers@biped-gait-transition.org",
-    description="Virtual-constraint feedback (event-based or transition output) for the step named by the gait manager.",
+    description=("Virtual-constraint feedback (event-based or transition output) for the step "
+                 "named by the gait manager."),
     license="Apache-2.0",
     entry_points={"console_scripts": ["controller_node = controller_node.node:main"]},
 )

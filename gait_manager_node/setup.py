@@ -17,7 +17,8 @@ setup(
     zip_safe=False,
     maintainer="Biped gait-transition maintainers",
     maintainer_email="maintainers@biped-gait-transition.org",
-    description="Gait library, Algorithm 1 at every impact, and gait-transition sequencing behind services.",
+    description=("Gait library, Algorithm 1 at every impact, and gait-transition sequencing "
+                 "behind services."),
     license="Apache-2.0",
     entry_points={"console_scripts": ["gait_manager_node = gait_manager_node.node:main"]},
 )

@@ -17,6 +17,7 @@ from biped_core.hybrid import Simulator  # noqa: E402
 from biped_core.library import load_library  # noqa: E402
 from biped_core.params import load_params  # noqa: E402
 from biped_core.paths import LIBRARY_SPEC_FILE, PAPER_RESULTS_FILE, read_yaml  # noqa: E402
+from biped_core.settings import StepSettings  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -43,6 +44,14 @@ def paper():
 def published(spec):
     """The published pre-impact states, by gait name."""
     return {name: np.asarray(g["x_minus"], dtype=float) for name, g in spec["published"].items()}
+
+
+@pytest.fixture(scope="session")
+def settings(params, library):
+    """StepSettings.from_params for a gait of the library (by name), with overrides."""
+    def make(gait: str = "gait1", **overrides) -> StepSettings:
+        return StepSettings.from_params(params, library.gait(gait).step_duration, **overrides)
+    return make
 
 
 @pytest.fixture()

@@ -2,7 +2,7 @@
 import numpy as np
 
 from biped_core.control import Controller, event_output
-from biped_core.model import B, NQ, PHASE_ROW, BipedModel
+from biped_core.model import NQ, PHASE_ROW, B, BipedModel
 
 
 def test_closed_loop_output_dynamics_are_the_pd_of_eq11(params, library):

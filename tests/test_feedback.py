@@ -3,15 +3,17 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from biped_core.analysis import gains_report, perturbation_experiment
+from biped_core.analysis import gains_report
+from biped_core.dlqr import closed_loop_eigenvalues, dlqr_gain
 from biped_core.errors import InputError
-from biped_core.gains import GainScheduler, closed_loop_eigenvalues, dlqr_gain
+from biped_core.experiments import perturbation_experiment
 from biped_core.poincare import jacobians
+from biped_core.scheduler import GainScheduler
 
 
 @pytest.fixture(scope="module")
-def lin(params, library):
-    return jacobians(params, library.gait("gait1").x_star)
+def lin(params, library, settings):
+    return jacobians(params, library.gait("gait1").x_star, settings())
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +48,8 @@ def test_reduced_riccati_solution_is_the_full_dlqr(lin, params):
 
 def test_library_gains_match_recomputed_ones(report, library):
     for n, K in library.gait("gait1").gains.items():
-        assert np.allclose(K, np.asarray(report["gains"][n]), rtol=1e-4, atol=1e-4 * np.abs(K).max())
+        assert np.allclose(K, np.asarray(report["gains"][n]), rtol=1e-4,
+                           atol=1e-4 * np.abs(K).max())
 
 
 @pytest.mark.parametrize("policy", ["K1", "K2", "K3", "K4", "adaptive"])
@@ -106,13 +109,13 @@ def test_scheduler_holds_when_the_error_grows():
     assert s.beta(dx * 0.1)[1] == 4            # error fell, every candidate small: climb to 4
     assert s.beta(dx * 0.01)[1] == 4           # never beyond 4
     with pytest.raises(InputError, match="unknown gain policy 'K9'"):
-        GainScheduler(K, "K9")
+        GainScheduler(K, "K9", 5e-2)
 
 
 def test_sampled_loop_converges_to_its_own_fixed_point(params, library):
     g = library.gait("gait1")
     assert g.sampled["control_rate"] == params.control.control_rate
-    assert np.linalg.norm(g.sampled["x_star"] - g.x_star) < 5e-2
+    assert np.linalg.norm(g.sampled["fixed_point"] - g.x_star) < 5e-2
     summ, _ = perturbation_experiment(params, library, "gait1", 0.03, "adaptive", 15,
                                       mode="sampled")
     assert summ["fell"] is None

@@ -3,12 +3,12 @@ paper, multi-hop transitions and the robustness map."""
 import numpy as np
 import pytest
 
-from biped_core.analysis import robustness_map
-from biped_core.gait_design import (CONSTRAINT_NAMES, GaitSpec, design_gait, evaluate_gait)
-from biped_core.gains import closed_loop_eigenvalues
-from biped_core.hybrid import Simulator, settings_from_params
+from biped_core.dlqr import closed_loop_eigenvalues
+from biped_core.gait_design import CONSTRAINT_NAMES, GaitSpec, design_gait, evaluate_gait
+from biped_core.hybrid import Simulator
 from biped_core.model import NU
-from biped_core.poincare import jacobians, poincare_map, strict_settings
+from biped_core.poincare import jacobians, poincare_map
+from biped_core.robustness import robustness_map
 from biped_core.supervisor import GaitSupervisor, walk
 
 PHYSICAL = ("normal force", "friction cone", "swing foot above ground", "theta_dot",
@@ -16,21 +16,22 @@ PHYSICAL = ("normal force", "friction cone", "swing foot above ground", "theta_d
 
 
 def physical_margins(sim, gait, params):
-    spec = GaitSpec.from_params(params, gait.step_length)
+    spec = GaitSpec.from_params(params, gait.step_length, gait.step_duration)
     ev = evaluate_gait(sim, gait.x_star, spec)
     return dict(zip(CONSTRAINT_NAMES, ev.ineq)), ev
 
 
-def test_design_of_a_016m_gait_from_the_paper_start(params, library):
+def test_design_of_a_016m_gait_from_the_paper_start(params, library, settings):
     g1 = library.gait("gait1")
     sim = Simulator.from_params(params)
-    paper_cost = evaluate_gait(sim, g1.x_star, GaitSpec.from_params(params, g1.step_length)).cost
-    spec = GaitSpec.from_params(params, 0.16)
+    paper_cost = evaluate_gait(sim, g1.x_star, GaitSpec.from_params(
+        params, g1.step_length, g1.step_duration)).cost
+    spec = GaitSpec.from_params(params, 0.16, g1.step_duration)
     res = design_gait(params, spec, [g1.x_star])
     assert res.feasible
     assert res.residual < 1e-9
     res_now = np.linalg.norm(poincare_map(sim, res.x_star, res.x_star, np.zeros(NU),
-                                          strict_settings()) - res.x_star)
+                                          settings().strict()) - res.x_star)
     assert res_now < 1e-9
     ev = evaluate_gait(sim, res.x_star, spec)
     assert np.all(ev.ineq > 0), dict(zip(CONSTRAINT_NAMES, ev.ineq))
@@ -46,18 +47,18 @@ def test_library_spans_012_to_020_m_with_at_least_seven_gaits(library):
     assert sum(g.source == "designed" for g in library.gaits.values()) >= 5
 
 
-def test_every_library_gait_is_periodic_stable_and_feasible(params, library):
+def test_every_library_gait_is_periodic_stable_and_feasible(params, library, settings):
     sim = Simulator.from_params(params)
     for name, g in library.gaits.items():
         r = np.linalg.norm(poincare_map(sim, g.x_star, g.x_star, np.zeros(NU),
-                                        strict_settings()) - g.x_star)
+                                        settings(name).strict()) - g.x_star)
         assert r < 1e-9, name
         margins, _ = physical_margins(sim, g, params)
         for c in PHYSICAL:
             assert margins[c] > 0, (name, c, margins[c])
         if g.source == "designed":
             assert margins["swing-foot clearance"] >= 0, name
-        lin = jacobians(params, g.x_star)
+        lin = jacobians(params, g.x_star, settings(name))
         assert set(g.gains) == {"K1", "K2", "K3", "K4"}
         for k, K in g.gains.items():
             rho = np.max(np.abs(closed_loop_eigenvalues(lin, K)))
@@ -72,17 +73,15 @@ def test_every_neighbouring_pair_has_a_transition(library):
             assert library.transitions[pair].info.get("feasible") is True, pair
 
 
-def test_multi_hop_transition_from_shortest_to_longest(params, library):
+def test_multi_hop_transition_from_shortest_to_longest(params, library, settings):
     order = sorted(library.gaits, key=lambda n: library.gaits[n].step_length)
     first, last = order[0], order[-1]
     sim = Simulator.from_params(params)
-    settings = settings_from_params(params, library.gait(first).step_duration, rtol=1e-9,
-                                    atol=1e-9)
-    sup = GaitSupervisor(library, first, "adaptive", params.feedback.algorithm_epsilon,
-                         params.feedback.convergence_tol)
+    st = settings(first, rtol=1e-9, atol=1e-9)
+    sup = GaitSupervisor.from_params(params, library, first, "adaptive")
     req = sup.request_transition(last)
     assert req.accepted and req.path == order and len(req.xi) == len(order) - 1
-    res = walk(sim, sup, library.gait(first).x_star, 120, settings, stop_when_converged=True)
+    res = walk(sim, sup, library.gait(first).x_star, 120, st, stop_when_converged=True)
     assert res.fell is None
     assert sup.gait == last and sup.phase == "walking"
     assert np.linalg.norm(res.steps[-1].x_minus - library.gait(last).x_star) < 2e-6
@@ -91,12 +90,12 @@ def test_multi_hop_transition_from_shortest_to_longest(params, library):
     for rec in res.steps:
         assert rec.min_normal_force > 0
         assert rec.max_friction_ratio <= params.limits.mu
-        assert rec.min_interior_swing_height > 0
+        assert rec.min_swing_height > 0
         assert rec.impact.liftoff_velocity > 0
 
 
-def test_a_gait_outside_the_library_is_rejected(library):
-    sup = GaitSupervisor(library, "gait1", "adaptive")
+def test_a_gait_outside_the_library_is_rejected(params, library):
+    sup = GaitSupervisor.from_params(params, library, "gait1", "adaptive")
     r = sup.request_transition("L99")
     assert not r.accepted and "unknown gait 'L99'" in r.message
     assert sup.phase == "walking" and sup.target is None

@@ -4,26 +4,25 @@ import pytest
 
 from biped_core.analysis import sampled_vs_continuous
 from biped_core.control import event_output
-from biped_core.hybrid import StepSettings
 from biped_core.model import NQ, NU
 from biped_core.poincare import poincare_step
 
 
 @pytest.mark.parametrize("gait,bound", [("gait1", 0.03), ("gait2", 0.005)])
-def test_one_step_from_published_state_returns_near_it(sim, published, gait, bound):
+def test_one_step_from_published_state_returns_near_it(sim, published, settings, gait, bound):
     """MODEL.md check 2: ||P(x-) - x-|| with the Bezier built from Delta(x-) and x-."""
     x = published[gait]
-    rec = poincare_step(sim, x, x, np.zeros(NU), StepSettings())
+    rec = poincare_step(sim, x, x, np.zeros(NU), settings(gait))
     assert np.linalg.norm(rec.x_minus - x) < bound
     assert 0.30 < rec.duration < 0.40
     assert rec.impacted and rec.fall is None
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
-def test_impact_is_located_on_the_switching_surface(sim, library, mode):
+def test_impact_is_located_on_the_switching_surface(sim, library, settings, mode):
     g = library.gait("gait1")
     rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
-                            StepSettings(mode=mode))
+                            settings(mode=mode))
     foot = sim.model.swing_foot(rec.x_minus[:NQ])
     assert rec.impacted
     assert abs(foot[2]) < 1e-9
@@ -52,37 +51,37 @@ def test_sampled_error_is_first_order_in_the_period(params, library):
     assert 1.7 < e1 / e2 < 2.3
 
 
-def test_records_hold_physical_margins(sim, library):
+def test_records_hold_physical_margins(sim, library, settings):
     g = library.gait("gait1")
     rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
-                            StepSettings(record_dt=1e-3))
+                            settings(record_dt=1e-3))
     assert rec.min_normal_force > 0
     assert rec.max_friction_ratio < 0.7
-    assert rec.min_interior_swing_height > 0
+    assert rec.min_swing_height > 0
     assert rec.swing_clearance > 0.005
     assert 5.0 < rec.peak_torque < 12.0        # nominal walking peaks near 8 N m
     assert rec.t[-1] == pytest.approx(rec.duration)
     assert len(rec.t) == len(rec.x) == len(rec.u) == len(rec.grf)
 
 
-def test_a_stalling_robot_is_reported_as_a_fall(sim, library):
+def test_a_stalling_robot_is_reported_as_a_fall(sim, library, settings):
     g = library.gait("gait1")
     x = g.x_plus.copy()
     x[NQ:] *= 0.2                                   # far too slow to vault over the stance leg
-    rec = sim.simulate_step(x, event_output(x, g.x_star, np.zeros(NU)), StepSettings())
+    rec = sim.simulate_step(x, event_output(x, g.x_star, np.zeros(NU)), settings())
     assert not rec.impacted
     assert rec.fall is not None and "theta_dot" in rec.fall
 
 
-def test_no_impact_within_the_time_limit_is_a_fall(sim, library):
+def test_no_impact_within_the_time_limit_is_a_fall(sim, library, settings):
     g = library.gait("gait1")
     rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
-                            StepSettings(t_max=0.1))
+                            settings(t_max=0.1))
     assert not rec.impacted and "no impact within 0.100 s" in rec.fall
 
 
-def test_a_collapsing_hip_is_a_fall(sim, library):
+def test_a_collapsing_hip_is_a_fall(sim, library, settings):
     g = library.gait("gait1")
     rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
-                            StepSettings(hip_height_min=0.536))
+                            settings(hip_height_min=0.536))
     assert not rec.impacted and "stance hip below" in rec.fall

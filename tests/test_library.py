@@ -8,20 +8,20 @@ import yaml
 from biped_core.errors import ConfigError, UnknownGaitError
 from biped_core.library import DEFAULT_LIBRARY_FILE, library_document, parse_library
 from biped_core.model import NU
-from biped_core.poincare import poincare_map, strict_settings
+from biped_core.poincare import poincare_map
 
 
 @pytest.mark.parametrize("gait", ["gait1", "gait2"])
-def test_library_fixed_points_are_periodic(sim, library, published, gait):
+def test_library_fixed_points_are_periodic(sim, library, published, settings, gait):
     g = library.gait(gait)
     assert g.source == "published"
-    res = np.linalg.norm(poincare_map(sim, g.x_star, g.x_star, np.zeros(NU), strict_settings())
-                         - g.x_star)
+    res = np.linalg.norm(poincare_map(sim, g.x_star, g.x_star, np.zeros(NU),
+                                      settings(gait).strict()) - g.x_star)
     assert res < 1e-9
     assert g.residual < 1e-9
     # The exact fixed point is near the printed one (4-digit printing).
     assert np.max(np.abs(g.x_star - published[gait])) < 1e-3
-    assert np.allclose(g.x_plus, sim.model.delta(g.x_star), atol=1e-14)
+    assert np.allclose(g.x_plus, sim.model.impact_map(g.x_star), atol=1e-14)
 
 
 @pytest.mark.parametrize("gait", ["gait1", "gait2"])

@@ -1,10 +1,10 @@
 """Robot model: Pinocchio's D and H against an independent Lagrangian, symmetry, impact."""
+import lagrangian
 import numpy as np
 import pytest
 
-import lagrangian
 from biped_core.errors import InputError
-from biped_core.model import NQ, PI, BipedModel, as_state, theta
+from biped_core.model import MIRROR_Q, NQ, BipedModel, as_state, theta
 
 RNG = np.random.default_rng(20261212)
 
@@ -39,15 +39,18 @@ def test_mass_matrix_matches_point_mass_lagrangian(model, robot_dict):
 
 def test_coriolis_gravity_matches_point_mass_lagrangian(model, robot_dict):
     for q, dq in zip(*random_states(20)):
-        assert rel(model.nonlinear_effects(q, dq), lagrangian.nonlinear_effects(q, dq, robot_dict)) < 1e-9
+        assert rel(model.nonlinear_effects(q, dq),
+                   lagrangian.nonlinear_effects(q, dq, robot_dict)) < 1e-9
 
 
 def test_mirrored_stance_is_the_symmetry_of_eq6(model, mirrored, robot_dict):
     for q, dq in zip(*random_states(10)):
         D_m = mirrored.mass_matrix(q)
-        assert rel(D_m, PI @ model.mass_matrix(PI @ q) @ PI) < 1e-12
+        assert rel(D_m, MIRROR_Q @ model.mass_matrix(MIRROR_Q @ q) @ MIRROR_Q) < 1e-12
         assert rel(D_m, lagrangian.mass_matrix(q, robot_dict, w_sign=-1.0)) < 1e-9
-        assert rel(mirrored.nonlinear_effects(q, dq), PI @ model.nonlinear_effects(PI @ q, PI @ dq)) < 1e-12
+        Pi = MIRROR_Q
+        assert rel(mirrored.nonlinear_effects(q, dq),
+                   Pi @ model.nonlinear_effects(Pi @ q, Pi @ dq)) < 1e-12
 
 
 def test_kinematics_follow_model_md(model, robot_dict):
@@ -96,7 +99,7 @@ def test_relabeling_puts_old_stance_foot_behind_on_the_ground(model, published, 
     assert abs(foot_new_swing[1]) == pytest.approx(abs(res.swing_foot[1]), abs=1e-3)
     assert abs(foot_new_swing[2]) < 5e-4
     # Joint angles are relabeled: new [q3..q8] = Pi-mirrored old [q8..q3].
-    assert np.allclose(res.x_plus[2:NQ], (PI @ np.concatenate([[0, 0], x[2:NQ][::-1]]))[2:])
+    assert np.allclose(res.x_plus[2:NQ], (MIRROR_Q @ np.concatenate([[0, 0], x[2:NQ][::-1]]))[2:])
     # The new swing foot moves up after the impact (lift-off).
     vel = model.swing_foot_velocity(res.x_plus[:NQ], res.x_plus[NQ:])
     assert vel[2] == pytest.approx(res.liftoff_velocity, rel=1e-9)

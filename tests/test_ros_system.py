@@ -9,10 +9,11 @@ import time
 
 import numpy as np
 import pytest
+import rosutil
 import yaml
 
-import rosutil
-from biped_core.hybrid import Simulator, settings_from_params
+from biped_core.constraints import PhysicalLimits
+from biped_core.hybrid import Simulator
 from biped_core.mcaplog import read_log
 from biped_core.report import step_table
 from biped_core.supervisor import GaitSupervisor, walk
@@ -37,43 +38,50 @@ def impacts(out):
     return [m.msg for m in read_log(out / "run.mcap").topic("/biped/impact")]
 
 
+def commands(out):
+    return {m.msg.step_index: m.msg for m in read_log(out / "run.mcap").topic(
+        "/biped/step_command")}
+
+
 def test_demo_transitions_at_step5_and_converges_to_gait1(demo_runs, params, library):
     out = demo_runs[0]
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "STEP_LIMIT" and run["steps"] == 20
     call = run["calls"][0]
     assert call["after_step"] == 5 and call["response"]["accepted"]
-    rows = step_table(read_log(out / "run.mcap"))
+    rows = step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))
     assert [r["step"] for r in rows] == list(range(1, 21))
     assert all(r["gait"] == "gait2" and r["mode"] == "event" for r in rows[:5])
     assert rows[5]["mode"] == "transition" and rows[5]["gait"] == "gait1"   # step 6
+    assert all(r["violations"] == [] for r in rows)
     ev = impacts(out)
-    assert ev[6].mode == 1 and ev[6].gait == "gait1" and ev[6].step_index == 6
+    assert ev[6].step_index == 6 and commands(out)[6].mode == 1
+    assert len({e.run_id for e in ev}) == 1 and ev[0].run_id != 0
     # Converged to gait 1 (the sampled loop's fixed point) within 8 steps of the request.
-    ref = library.reference_points("sampled", params.control.control_rate)["gait1"]
+    ref = library.references("sampled", params.control.control_rate)["gait1"]
     errs = {e.step_index: np.linalg.norm(np.asarray(e.pre_impact_state) - ref) for e in ev[1:]}
     assert min(k for k, e in errs.items() if k > 5 and e < 1e-3) <= 5 + 8
     assert errs[20] < 1e-3
     summary = json.loads((out / "report" / "summary.json").read_text())
     assert summary["falls"] == [] and summary["final_status"] == "STEP_LIMIT"
+    assert summary["physically_valid"] is True and run["physically_valid"] is True
     for name in ("phase_portraits.png", "torques.png", "convergence.png", "steps.md"):
         assert (out / "report" / name).stat().st_size > 0
 
 
-def test_ros_loop_equals_the_core_sampled_simulation(demo_runs, params, library):
+def test_ros_loop_equals_the_core_sampled_simulation(demo_runs, params, library, settings):
     sim = Simulator.from_params(params)
-    settings = settings_from_params(params, library.gait("gait2").step_duration, mode="sampled")
-    sup = GaitSupervisor(library, "gait2", "adaptive", params.feedback.algorithm_epsilon,
-                         params.feedback.convergence_tol,
-                         fixed_points=library.reference_points("sampled",
-                                                               params.control.control_rate))
-    core = walk(sim, sup, sup.x_star("gait2"), 20, settings,
+    st = settings("gait2", mode="sampled")
+    sup = GaitSupervisor.from_params(params, library, "gait2", "adaptive",
+                                     library.references("sampled", params.control.control_rate))
+    core = walk(sim, sup, sup.reference("gait2"), 20, st,
                 requests={5: ("gait1", True, "direct")})
     ros = impacts(demo_runs[0])[1:]
+    cmds = commands(demo_runs[0])
     assert len(ros) == len(core.steps) == 20
     for e, rec, plan in zip(ros, core.steps, core.plans):
         assert np.max(np.abs(np.asarray(e.pre_impact_state) - rec.x_minus)) < 1e-6
-        assert e.mode == {"event": 0, "transition": 1, "nominal": 2}[plan.mode]
+        assert cmds[e.step_index].mode == {"event": 0, "transition": 1, "nominal": 2}[plan.mode]
 
 
 def test_lockstep_is_deterministic(demo_runs):
@@ -212,6 +220,7 @@ def test_killing_the_controller_gives_a_lockstep_timeout(tmp_path):
 
 def test_replay_republishes_the_impact_events(demo_runs):
     import rclpy
+
     from biped_bringup import topics as T
     domain = rosutil.fresh_domain()
     got = []

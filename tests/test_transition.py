@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from biped_core.analysis import transition_experiment
-from biped_core.hybrid import Simulator, StepSettings
+from biped_core.constraints import PhysicalLimits
+from biped_core.experiments import transition_experiment
+from biped_core.hybrid import Simulator
 from biped_core.transition import design_xi, transition_margins, transition_step
 
 
@@ -14,15 +15,15 @@ def runs(params, library):
 
 
 @pytest.mark.parametrize("pair", [("gait2", "gait1"), ("gait1", "gait2")])
-def test_library_xi_meets_every_constraint(params, library, pair):
+def test_library_xi_meets_every_constraint(params, library, settings, pair):
     src, dst = (library.gait(n) for n in pair)
     xi = library.transition(*pair).xi
     sim = Simulator.from_params(params)
-    ts = transition_step(sim, src, dst, xi, StepSettings(record_dt=1e-3))
+    ts = transition_step(sim, src, dst, xi, settings(pair[0], record_dt=1e-3))
     assert ts.final_state_error < params.transition_delta            # eq. (26)
-    m = transition_margins(ts, params.limits.mu, params.transition_delta)
+    m = transition_margins(ts, PhysicalLimits.from_params(params), params.transition_delta)
     names = ["(26)", "normal force", "friction", "swing foot above ground", "theta_dot",
-             "lift-off", "impact"]
+             "lift-off", "impact", "torque"]
     for name, v in zip(names, m):
         assert v > 0, name
     assert ts.step.impacted and ts.step.fall is None
@@ -37,7 +38,7 @@ def test_transition_converges_to_gait1_within_physical_limits(runs, params):
     for rec in res.steps[k0:]:
         assert rec.min_normal_force > 0
         assert rec.max_friction_ratio <= params.limits.mu
-        assert rec.min_interior_swing_height > 0
+        assert rec.min_swing_height > 0
         assert rec.impact.liftoff_velocity > 0
     assert summ["error_per_step"][-1] < 2e-6
 

@@ -20,7 +20,8 @@ def main() -> int:
     share = Path(sys.prefix) / "share"
     py_inc = sysconfig.get_paths()["include"]
     np_inc = numpy.get_include()
-    pattern = re.compile(re.escape(BUILD_PREFIX) + r"(/lib/python3\.11/site-packages/numpy/_core/include"
+    pattern = re.compile(re.escape(BUILD_PREFIX)
+                         + r"(/lib/python3\.11/site-packages/numpy/_core/include"
                          r"|/include/python3\.11)")
 
     def repl(m: re.Match) -> str:

@@ -3,10 +3,17 @@
 Lockstep (default): the state of tick k (stamp t_k) is published, and [t_k, t_k + dt] is
 integrated only once the TorqueCommand stamped t_k arrives (zero-order hold). A wall-clock
 timeout on that wait ends the run with LOCKSTEP_TIMEOUT. Real-time mode paces ticks by the
-wall clock and holds the last torque. The mathematics is biped_core.hybrid.Plant.
+wall clock and holds the last torque. The mathematics is ``biped_core.plant.Plant``, the
+same loop as the core's offline sampled mode; the physical constraints are those of
+``biped_core.constraints``.
+
+The simulator knows nothing of controllers, gains or gaits beyond what its messages say: a
+reset names a gait for its initial state and step time, and every message of a run carries
+the run's identity (``run_id``), so that traffic of another run is dropped and reported.
 """
 from __future__ import annotations
 
+import secrets
 import sys
 import time
 
@@ -16,25 +23,34 @@ try:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
 
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import lockstep_node, run_node
+    from biped_core.constraints import PhysicalLimits
     from biped_core.errors import BipedError
-    from biped_core.hybrid import Plant, Simulator, TickResult, settings_from_params
     from biped_core.library import load_library
-    from biped_core.model import (NQ, PHYSICAL_JOINTS, as_state, physical_joints, theta,
-                                  to_model_axes)
+    from biped_core.model import (
+        NQ,
+        PHYSICAL_JOINTS,
+        as_state,
+        physical_joints,
+        theta,
+        to_model_axes,
+    )
+    from biped_core.modes import SimMode
     from biped_core.params import load_params
-    from biped_core.supervisor import GaitSupervisor, walk
+    from biped_core.plant import Plant, TickResult
+    from biped_core.records import IMPACT
+    from biped_core.settings import StepSettings
     from biped_interfaces.msg import HybridState, ImpactEvent, SimStatus
     from biped_interfaces.srv import ApplyPush, ResetSimulation
-    from std_srvs.srv import Trigger
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     sys.exit(f"biped_sim_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
              f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
              f"start the system with `biped-ros launch`.")
 
-MODE_NAMES = {v: k for k, v in T.MODE_TO_MSG.items()}
+GRAPH_CHECK_PERIOD = 0.5     # [s] how often the node looks for a second run on its domain
 
 
 class SimNode(Node):
@@ -45,7 +61,8 @@ class SimNode(Node):
             return self.declare_parameter(
                 name, default, ParameterDescriptor(description=text)).value
         params_file = param("params_file", "", "robot parameter file ('' = shipped robot.yaml)")
-        library_file = param("library_file", "", "gait library ('' = shipped library)")
+        library_file = param("library_file", "", "gait library ('' = shipped library): the "
+                             "initial states and step times a reset names")
         self.gait = param("gait", "gait2", "gait to start on")
         perturb = list(param("velocity_perturbation", [0.0],
                              "added to dq3..dq8 (6 values) or dq1..dq8 (8); [0.0] = none"))
@@ -61,19 +78,16 @@ class SimNode(Node):
                                         "(HybridState stamps carry every tick's time)"))
         self.max_push = param("max_push_impulse", 5.0, "largest |impulse| ~/push accepts [N s]")
         self.stop_on_violation = param("stop_on_violation", False,
-                                       "stop the run at a constraint violation")
+                                       "stop the run at the first broken physical constraint")
         rate = param("control_rate", 0.0, "tick rate [Hz] (0: the parameter file's)")
         self.stats_file = param("stats_file", "", "write wall-clock timing statistics of the "
                                 "run (JSON) here when it ends ('' = none)")
 
         self.params = load_params(params_file or None)
         self.library = load_library(library_file or None)
-        self.library.gait(self.gait)
-        settings = settings_from_params(self.params, self.library.gait(self.gait).step_duration,
-                                        mode="sampled",
-                                        control_rate=rate or self.params.control.control_rate)
-        self.plant = Plant(Simulator.from_params(self.params), settings, self.params)
-        self.references = self.library.reference_points("sampled", settings.control_rate)
+        self.rate = rate or self.params.control.control_rate
+        self.plant = Plant.from_params(self.params, self.settings_for(self.gait))
+        self.references = self.library.references(SimMode.SAMPLED, self.rate)
 
         self.pub_state = T.publisher(self, T.STATE, lean=True)
         self.pub_impact = T.publisher(self, T.IMPACT)
@@ -83,35 +97,44 @@ class SimNode(Node):
         # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.SIM_NODE}_lockstep")
         T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True)
+        T.subscription(self, T.FAULT, self.on_fault)
+        T.subscription(self, T.IMPACT, self.on_other_run)
+        T.subscription(self, T.SIM_STATUS, self.on_other_run)
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_service(ApplyPush, "~/push", self.on_push)
         self.create_service(Trigger, "~/resume", self.on_resume)
 
+        self.run_id = 0
+        self.own_runs: set[int] = {0}
         self.running = False
         self.paused_impact: tuple | None = None
         self.pending_push: np.ndarray | None = None
         self.waiting_since = time.monotonic()
-        self.round_trips: list[float] = []      # state published -> its torque received [s]
-        self.tick_work: list[float] = []        # integration and publishing of one tick [s]
+        self.round_trips = Stats()        # state published -> its torque received [s]
+        self.tick_work = Stats()          # integration and publishing of one tick [s]
         self.run_wall_start = time.monotonic()
         self.run_sim_start = 0.0
         self.tick_count = 0
         self.last_u = np.zeros(6)
-        self.step_mode: dict[int, tuple[str, int]] = {}
-        T.subscription(self, T.STEP_COMMAND, self.on_step_command)
         self.status(SimStatus.IDLE, "ready")
         if self.realtime:
             self.create_timer(self.plant.dt, self.on_realtime_tick)
         else:
             self.create_timer(0.05, self.on_watchdog)
+        self.create_timer(GRAPH_CHECK_PERIOD, self.on_graph_check)
         if self.autostart:
             x0 = self.initial_state(self.gait, perturb if any(perturb) else [], [])
             self.start(self.gait, x0)
 
     # ---- helpers --------------------------------------------------------------------------
+    def settings_for(self, gait: str) -> StepSettings:
+        """The sampled-mode settings of a run on ``gait``: its step time limit."""
+        return StepSettings.from_params(self.params, self.library.gait(gait).step_duration,
+                                        mode=SimMode.SAMPLED, control_rate=self.rate)
+
     def initial_state(self, gait: str, perturbation, state) -> np.ndarray:
         """x^-_0 from a gait plus a velocity perturbation, or a full state (validated)."""
-        ref = self.references.get(gait, self.library.gait(gait).x_star)
+        ref = self.references[self.library.gait(gait).name]
         if len(state):
             return as_state(state, "reset state")
         x0 = ref.copy()
@@ -126,23 +149,36 @@ class SimNode(Node):
                                  f"values, got {len(p)}")
         return x0
 
-    def status(self, code: int, reason: str = "", step: int | None = None) -> None:
-        msg = SimStatus(status=code, reason=reason,
+    def status(self, code: int, reason: str = "", step: int | None = None,
+               ended: bool = False) -> None:
+        msg = SimStatus(status=code, reason=reason, run_id=self.run_id, ended=ended,
                         step_index=self.plant.step if step is None else step)
         msg.header.stamp = T.to_stamp(self.plant.time)
         self.pub_status.publish(msg)
-        if code in (SimStatus.FALLEN, SimStatus.CONSTRAINT_VIOLATED, SimStatus.LOCKSTEP_TIMEOUT):
+        if code in (SimStatus.FALLEN, SimStatus.CONSTRAINT_VIOLATED, SimStatus.LOCKSTEP_TIMEOUT,
+                    SimStatus.FAULT, SimStatus.FOREIGN_TRAFFIC):
             self.get_logger().error(reason)
 
+    def end(self, code: int, reason: str, step: int | None = None) -> None:
+        """Stop the run with a terminal status."""
+        self.running = False
+        self.paused_impact = None
+        self.write_stats()
+        self.status(code, reason, step, ended=True)
+
     def start(self, gait: str, x0: np.ndarray) -> None:
+        self.plant.configure(self.settings_for(gait))
         impact = self.plant.reset(x0)
+        self.run_id = new_run_id(self.own_runs)
+        self.own_runs.add(self.run_id)
         self.run_wall_start = time.monotonic()
         self.run_sim_start = self.plant.time
         self.round_trips.clear()
         self.tick_work.clear()
+        self.tick_count = 0
         self.gait = gait
         self.running = True
-        self.publish_impact(0, x0, impact, None, gait, 0)
+        self.publish_impact(0, x0, impact, None, reset_gait=gait)
         self.status(SimStatus.RUNNING)
         self.publish_state()
 
@@ -150,6 +186,7 @@ class SimNode(Node):
         p = self.plant
         msg = HybridState()
         msg.header.stamp = T.to_stamp(p.time)
+        msg.run_id = self.run_id
         msg.step_index = p.step
         msg.stance_leg = p.stance
         msg.step_start = p.step_time == 0.0
@@ -167,8 +204,8 @@ class SimNode(Node):
             js.position, js.velocity, js.effort = pos.tolist(), vel.tolist(), eff.tolist()
             self.pub_joints.publish(js)
 
-    def publish_impact(self, step: int, x_minus, impact, record, gait: str, mode: int) -> None:
-        msg = ImpactEvent(step_index=step, gait=gait, mode=mode)
+    def publish_impact(self, step: int, x_minus, impact, record, reset_gait: str = "") -> None:
+        msg = ImpactEvent(step_index=step, run_id=self.run_id, reset_gait=reset_gait)
         msg.header.stamp = T.to_stamp(self.plant.time)
         msg.stance_leg_before = 1 - self.plant.stance if step else self.plant.stance
         msg.stance_leg_after = self.plant.stance
@@ -184,6 +221,10 @@ class SimNode(Node):
             msg.peak_torque = record.peak_torque
             msg.min_normal_force = record.min_normal_force
             msg.max_friction_ratio = record.max_friction_ratio
+            msg.min_swing_height = record.min_swing_height
+            msg.min_theta_dot = record.min_theta_dot
+            msg.violations = [m.message(step) for m in
+                              record.violations(PhysicalLimits.from_params(self.params))]
         self.pub_impact.publish(msg)
 
     # ---- the tick ---------------------------------------------------------------------------
@@ -195,23 +236,22 @@ class SimNode(Node):
         try:
             res: TickResult = self.plant.tick(u)
         except BipedError as exc:
-            # A NaN or out-of-range torque is not applied; the tick waits for a valid one.
-            self.status(SimStatus.CONSTRAINT_VIOLATED, f"rejected torque command: {exc}")
+            # A malformed torque is not applied; the tick waits for a valid one.
+            self.get_logger().error(f"rejected torque command: {exc}")
             return
         self.last_u = np.asarray(u, dtype=float)
         self.tick_count += 1
-        for v in res.violations:
-            self.status(SimStatus.CONSTRAINT_VIOLATED, v)
+        for m in res.violations:
+            self.status(SimStatus.CONSTRAINT_VIOLATED, f"{m.message(step)} at t = "
+                        f"{self.plant.time:.4f} s", step=step)
             if self.stop_on_violation:
-                self.running = False
+                self.end(SimStatus.CONSTRAINT_VIOLATED, f"stopped: {m.message(step)}", step)
                 return
         if res.event == "fall":
-            self.running = False
-            self.status(SimStatus.FALLEN, res.reason, step=step)
+            self.end(SimStatus.FALLEN, res.reason, step)
             return
-        if res.event == "impact":
-            gait, mode = self.step_mode.pop(step, (self.gait, 0))
-            args = (step, res.record.x_minus, res.impact, res.record, gait, mode)
+        if res.event == IMPACT:
+            args = (step, res.record.x_minus, res.impact, res.record)
             if step in self.breakpoints:
                 self.paused_impact = args
                 self.status(SimStatus.PAUSED, f"paused after step {step}", step=step)
@@ -220,12 +260,10 @@ class SimNode(Node):
             return
         self.publish_state()
 
-    def finish_impact(self, step, x_minus, impact, record, gait, mode) -> None:
-        self.publish_impact(step, x_minus, impact, record, gait, mode)
+    def finish_impact(self, step, x_minus, impact, record) -> None:
+        self.publish_impact(step, x_minus, impact, record)
         if self.max_steps and step >= self.max_steps:
-            self.running = False
-            self.write_stats()
-            self.status(SimStatus.STEP_LIMIT, f"walked {step} steps", step=step)
+            self.end(SimStatus.STEP_LIMIT, f"walked {step} steps", step)
             return
         self.status(SimStatus.RUNNING)
         self.publish_state()
@@ -234,43 +272,62 @@ class SimNode(Node):
     def on_torque(self, msg) -> None:
         if not self.running or self.realtime or self.paused_impact is not None:
             return
-        if T.stamp_ns(msg.header.stamp) != int(round(self.plant.time * 1e9)) or \
-                msg.step_index != self.plant.step:
-            return                                   # an answer to an older tick
+        if msg.run_id != self.run_id or msg.step_index != self.plant.step or \
+                T.stamp_ns(msg.header.stamp) != int(round(self.plant.time * 1e9)):
+            return                                   # another run's, or an older tick's
         t0 = time.monotonic()
-        self.round_trips.append(t0 - self.waiting_since)
+        self.round_trips.add(t0 - self.waiting_since)
         self.advance(np.asarray(msg.effort, dtype=float))
-        self.tick_work.append(time.monotonic() - t0)
+        self.tick_work.add(time.monotonic() - t0)
+
+    def on_fault(self, msg) -> None:
+        if self.running and msg.run_id == self.run_id:
+            self.end(SimStatus.FAULT, f"{msg.node}: {msg.reason}", int(msg.step_index))
+
+    def on_other_run(self, msg) -> None:
+        """An impact or status of a run this simulator never started: another system."""
+        if msg.run_id not in self.own_runs and self.running:
+            self.end(SimStatus.FOREIGN_TRAFFIC, f"messages of another run (run_id {msg.run_id}) "
+                     f"on this ROS domain: two systems share it; give each its own "
+                     f"ROS_DOMAIN_ID")
+
+    def on_graph_check(self) -> None:
+        if not self.running:
+            return
+        for topic in (T.STATE, T.TORQUE):
+            n = self.count_publishers(topic.name)
+            if n > 1:
+                self.end(SimStatus.FOREIGN_TRAFFIC, f"{n} publishers of {topic.name} on this "
+                         f"ROS domain: two systems share it; give each its own ROS_DOMAIN_ID")
+                return
 
     def write_stats(self) -> None:
-        if not self.stats_file or not self.tick_work:
+        if not self.stats_file or not self.tick_work.n:
             return
         import json
         wall = time.monotonic() - self.run_wall_start
         stats = {"ticks": self.tick_count, "sim_seconds": self.plant.time - self.run_sim_start,
                  "wall_seconds": wall,
                  "real_time_factor": (self.plant.time - self.run_sim_start) / wall,
-                 "tick_round_trip_us_median": 1e6 * float(np.median(self.round_trips)),
-                 "tick_work_us_median": 1e6 * float(np.median(self.tick_work)),
-                 "ros_tick_us": 1e6 * float(np.median(self.round_trips)
-                                            + np.median(self.tick_work))}
-        with open(self.stats_file, "w") as f:
-            json.dump(stats, f, indent=2)
+                 "tick_round_trip_us_median": 1e6 * self.round_trips.median(),
+                 "tick_work_us_median": 1e6 * self.tick_work.median(),
+                 "ros_tick_us": 1e6 * (self.round_trips.median() + self.tick_work.median())}
+        try:
+            with open(self.stats_file, "w") as f:
+                json.dump(stats, f, indent=2)
+        except OSError as exc:
+            self.get_logger().error(f"cannot write {self.stats_file}: {exc.strerror}")
 
     def on_realtime_tick(self) -> None:
         if self.running and self.paused_impact is None:
             self.advance(self.last_u)
 
-    def on_step_command(self, msg) -> None:
-        self.step_mode[int(msg.step_index)] = (msg.gait, int(msg.mode))
-
     def on_watchdog(self) -> None:
         if self.running and self.paused_impact is None and \
                 time.monotonic() - self.waiting_since > self.timeout:
-            self.running = False
-            self.status(SimStatus.LOCKSTEP_TIMEOUT,
-                        f"no torque command for the tick at t = {self.plant.time:.4f} s "
-                        f"(step {self.plant.step}) within {self.timeout:g} s")
+            self.end(SimStatus.LOCKSTEP_TIMEOUT,
+                     f"no torque command for the tick at t = {self.plant.time:.4f} s "
+                     f"(step {self.plant.step}) within {self.timeout:g} s")
 
     def on_resume(self, _req, resp):
         if self.paused_impact is None:
@@ -285,26 +342,14 @@ class SimNode(Node):
         try:
             self.library.gait(req.gait)
             x0 = self.initial_state(req.gait, list(req.velocity_perturbation), list(req.state))
-            self.check_basin(req.gait, x0)
+            self.paused_impact = None
+            self.start(req.gait, x0)
         except BipedError as exc:
             resp.success, resp.message = False, str(exc)
             return resp
-        self.paused_impact = None
-        self.start(req.gait, x0)
-        resp.success, resp.message = True, f"walking {req.gait} from step 1"
+        resp.success, resp.message, resp.run_id = True, f"walking {req.gait} from step 1", \
+            self.run_id
         return resp
-
-    def check_basin(self, gait: str, x0: np.ndarray) -> None:
-        """Reject an initial state from which the core's own simulation falls within three
-        steps under the adaptive event-based controller."""
-        sim = Simulator.from_params(self.params)
-        sup = GaitSupervisor(self.library, gait, "adaptive",
-                             self.params.feedback.algorithm_epsilon,
-                             fixed_points=self.references)
-        res = walk(sim, sup, x0, 3, self.plant.settings)
-        if res.fell:
-            raise BipedError(f"the initial state is outside the basin of attraction of {gait}: "
-                             f"the offline check falls ({res.fell})")
 
     def on_push(self, req, resp):
         imp = np.asarray(req.impulse, dtype=float)
@@ -318,6 +363,39 @@ class SimNode(Node):
         self.pending_push = to_model_axes(imp, self.plant.stance)
         resp.success, resp.message = True, "applied at the next tick"
         return resp
+
+
+class Stats:
+    """A running median of timings in bounded memory: the samples of the run so far, kept
+    at most ``cap`` (every other one dropped when full)."""
+
+    def __init__(self, cap: int = 4096):
+        self.cap, self.samples, self.n, self.stride, self._skip = cap, [], 0, 1, 0
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        self._skip += 1
+        if self._skip < self.stride:
+            return
+        self._skip = 0
+        self.samples.append(v)
+        if len(self.samples) >= self.cap:
+            self.samples = self.samples[::2]
+            self.stride *= 2
+
+    def median(self) -> float:
+        return float(np.median(self.samples)) if self.samples else float("nan")
+
+    def clear(self) -> None:
+        self.samples, self.n, self.stride, self._skip = [], 0, 1, 0
+
+
+def new_run_id(used: set[int]) -> int:
+    """A fresh nonzero 32-bit identity for a run."""
+    while True:
+        rid = secrets.randbits(32)
+        if rid not in used:
+            return rid
 
 
 def main(args=None) -> None:

@@ -3,7 +3,10 @@
 Answers every HybridState with the TorqueCommand of eq. (11) (event-based output, eq. 12)
 or eq. (22) (transition output, eq. 23), computed by biped_core.control. The output of a
 step is built on its first tick, from the step's actual x+ and its StepCommand; a step's
-first tick is answered only once its StepCommand has arrived.
+first tick is answered only once its StepCommand has arrived. Messages carry the run's
+identity: a state is answered only with a command of its own run. When no torque can be
+computed (a singular decoupling matrix, a non-finite result) the controller publishes a
+Fault, and the simulator ends the run with that reason.
 """
 from __future__ import annotations
 
@@ -17,10 +20,9 @@ try:
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import lockstep_node, run_node
     from biped_core.control import Controller, Output
-    from biped_core.errors import BipedError
     from biped_core.model import BipedModel
     from biped_core.params import load_params
-    from biped_interfaces.msg import TorqueCommand
+    from biped_interfaces.msg import Fault, TorqueCommand
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     sys.exit(f"controller_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
              f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
@@ -35,10 +37,13 @@ class ControllerNode(Node):
                 description="robot parameter file ('' = shipped robot.yaml)")).value
         params = load_params(params_file or None)
         self.controller = Controller(BipedModel(params.robot), params.control)
-        self.plans: dict = {}
+        self.run_id: int | None = None     # the run of the latest StepCommand
+        self.plans: dict = {}              # step -> (stamp of its first tick, StepPlan)
         self.outputs: dict[int, Output] = {}
         self.pending = None
+        self.failed = False                # a Fault was published for this run
         self.pub = T.publisher(self, T.TORQUE, lean=True)
+        self.pub_fault = T.publisher(self, T.FAULT)
         # The 1 kHz states (and the step commands they wait for) are served by a bare node
         # of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.CONTROLLER_NODE}_lockstep")
@@ -54,14 +59,20 @@ class ControllerNode(Node):
         if not (T.finite(plan.amplitude) and T.finite(plan.x_desired)):
             self.get_logger().error(f"rejected StepCommand for step {plan.step}: NaN values")
             return
-        # Keyed by step and by the stamp of the impact that starts it (= the stamp of the
-        # step's first tick), so a command of an earlier run is never used after a reset.
+        if msg.run_id != self.run_id:              # a new run (a reset): forget the old one
+            self.run_id = msg.run_id
+            self.plans.clear()
+            self.outputs.clear()
+            self.failed = False
+        # Keyed by step, with the stamp of the impact that starts it (= the stamp of the
+        # step's first tick).
         self.plans[plan.step] = (T.stamp_ns(msg.header.stamp), plan)
         self.outputs.pop(plan.step, None)
         for old in [k for k in self.plans if k < plan.step - 2]:
             self.plans.pop(old)
             self.outputs.pop(old, None)
-        if self.pending is not None and self.pending.step_index == plan.step and \
+        if self.pending is not None and self.pending.run_id == self.run_id and \
+                self.pending.step_index == plan.step and \
                 T.stamp_ns(self.pending.header.stamp) == self.plans[plan.step][0]:
             pending, self.pending = self.pending, None
             self.on_state(pending)
@@ -70,6 +81,11 @@ class ControllerNode(Node):
         x = T.state_vector(msg)
         if not T.finite(x):
             self.get_logger().error(f"rejected HybridState at step {msg.step_index}: NaN state")
+            return
+        if msg.run_id != self.run_id:
+            self.pending = msg              # answered once this run's StepCommand arrives
+            return
+        if self.failed:
             return
         step = int(msg.step_index)
         out = self.outputs.get(step) if not msg.step_start else None
@@ -85,14 +101,22 @@ class ControllerNode(Node):
         try:
             u = self.controller.torque(out, x)
         except np.linalg.LinAlgError as exc:
-            self.get_logger().error(f"step {step}: no torque: {exc}")
+            self.fault(msg, f"step {step}: no torque can be computed: {exc}")
             return
         if not T.finite(u):
-            self.get_logger().error(f"step {step}: the control law gave a non-finite torque")
+            self.fault(msg, f"step {step}: the control law gave a non-finite torque")
             return
-        cmd = TorqueCommand(step_index=step, effort=u)
+        cmd = TorqueCommand(step_index=step, effort=u, run_id=msg.run_id)
         cmd.header.stamp = msg.header.stamp
         self.pub.publish(cmd)
+
+    def fault(self, state, reason: str) -> None:
+        self.failed = True
+        self.get_logger().error(reason)
+        f = Fault(run_id=state.run_id, node=T.CONTROLLER_NODE, step_index=state.step_index,
+                  reason=reason)
+        f.header.stamp = state.header.stamp
+        self.pub_fault.publish(f)
 
 
 def main(args=None) -> None:

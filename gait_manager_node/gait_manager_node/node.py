@@ -3,7 +3,9 @@
 At each ImpactEvent (x^-_k) it asks the core's GaitSupervisor for the plan of step k + 1
 (event-based beta from the gain policy, or a transition step) and publishes it as a
 StepCommand, then a GaitStatus. Requests come through ~/transition_to_gait,
-~/set_gain_policy and ~/list_gaits; a rejected request changes nothing.
+~/set_gain_policy and ~/list_gaits; a rejected request changes nothing. Every message is
+checked before it changes anything: impacts of another run, out of order or not finite
+are dropped with a warning, and a plan that cannot be made is published as a Fault.
 """
 from __future__ import annotations
 
@@ -16,11 +18,12 @@ try:
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import run_node
     from biped_core.errors import BipedError
-    from biped_core.gains import check_policy
     from biped_core.library import load_library
+    from biped_core.modes import SimMode
     from biped_core.params import load_params
+    from biped_core.scheduler import check_policy
     from biped_core.supervisor import GaitSupervisor
-    from biped_interfaces.msg import GaitStatus, StepCommand
+    from biped_interfaces.msg import Fault, GaitStatus, StepCommand
     from biped_interfaces.srv import ListGaits, SetGainPolicy, TransitionToGait
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     sys.exit(f"gait_manager_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
@@ -44,61 +47,77 @@ class GaitManagerNode(Node):
                                    "may start (0: the convergence tolerance)")
         self.params = load_params(params_file or None)
         self.library = load_library(library_file or None)
-        self.references = self.library.reference_points(
-            "sampled", rate or self.params.control.control_rate)
+        self.references = self.library.references(
+            SimMode.SAMPLED, rate or self.params.control.control_rate)
         for gait in self.library.gaits.values():
             check_policy(self.policy, list(gait.gains))
         self.supervisor: GaitSupervisor | None = None
-        self.last_impact: tuple[int, int] | None = None
-        self.step_index = 0
+        self.run_id: int | None = None
+        self.last_step = -1
         self.pub_cmd = T.publisher(self, T.STEP_COMMAND)
         self.pub_status = T.publisher(self, T.GAIT_STATUS)
+        self.pub_fault = T.publisher(self, T.FAULT)
         T.subscription(self, T.IMPACT, self.on_impact)
         self.create_service(TransitionToGait, "~/transition_to_gait", self.on_transition)
         self.create_service(ListGaits, "~/list_gaits", self.on_list)
         self.create_service(SetGainPolicy, "~/set_gain_policy", self.on_policy)
 
     def new_supervisor(self, gait: str) -> GaitSupervisor:
-        fb = self.params.feedback
-        return GaitSupervisor(self.library, gait, self.policy, fb.algorithm_epsilon,
-                              fb.convergence_tol, hop_tolerance=self.hop_tolerance or None,
-                              fixed_points=self.references)
+        return GaitSupervisor.from_params(self.params, self.library, gait, self.policy,
+                                          self.references, self.hop_tolerance or None)
 
     def on_impact(self, msg) -> None:
-        key = (T.stamp_ns(msg.header.stamp), int(msg.step_index))
-        if self.last_impact is not None and key <= self.last_impact:
-            return                                       # a repeat (transient local)
-        if msg.step_index == 0 or self.supervisor is None:
-            try:
-                self.supervisor = self.new_supervisor(msg.gait)
-            except BipedError as exc:
-                self.get_logger().error(f"cannot plan for gait {msg.gait!r}: {exc}")
-                return
-            self.supervisor.next_step = int(msg.step_index) + 1
-        elif msg.step_index + 1 != self.supervisor.next_step:
-            self.get_logger().warning(f"impact of step {msg.step_index} out of order "
-                                      f"(expected {self.supervisor.next_step - 1})")
+        step = int(msg.step_index)
+        if not (T.finite(msg.pre_impact_state) and T.finite(msg.post_impact_state)):
+            self.get_logger().warning(f"dropped an impact of step {step}: NaN values")
             return
-        self.last_impact = key
+        if step == 0:                                    # a reset: a new run begins
+            if msg.run_id == self.run_id:
+                return                                   # a repeat (transient local)
+            try:
+                supervisor = self.new_supervisor(msg.reset_gait)
+            except BipedError as exc:
+                self.fault(msg, f"cannot plan for gait {msg.reset_gait!r}: {exc}")
+                return
+            self.supervisor, self.run_id, self.last_step = supervisor, msg.run_id, 0
+        elif self.supervisor is None or msg.run_id != self.run_id:
+            self.get_logger().warning(f"dropped an impact of step {step} of run {msg.run_id}: "
+                                      f"not the run under way ({self.run_id})")
+            return
+        elif step <= self.last_step:
+            return                                       # a repeat (transient local)
+        elif step != self.last_step + 1:
+            self.get_logger().warning(f"impact of step {step} out of order "
+                                      f"(expected {self.last_step + 1})")
+            return
+        self.supervisor.next_step = step + 1
+        self.last_step = step
         try:
             plan = self.supervisor.plan_step(list(msg.pre_impact_state))
         except BipedError as exc:
-            self.get_logger().error(f"step {msg.step_index + 1}: {exc}")
+            self.fault(msg, f"step {step + 1}: no plan: {exc}")
             return
-        cmd = StepCommand()
+        cmd = StepCommand(run_id=msg.run_id)
         T.plan_to_msg(plan, cmd)
         cmd.header.stamp = msg.header.stamp
-        self.step_index = plan.step
         self.pub_cmd.publish(cmd)
         self.publish_status(msg.header.stamp)
+
+    def fault(self, impact, reason: str) -> None:
+        self.get_logger().error(reason)
+        f = Fault(run_id=impact.run_id, node=T.MANAGER_NODE, step_index=impact.step_index,
+                  reason=reason)
+        f.header.stamp = impact.header.stamp
+        self.pub_fault.publish(f)
 
     def publish_status(self, stamp=None) -> None:
         if self.supervisor is None:
             return
         s = self.supervisor.status()
-        msg = GaitStatus(step_index=self.supervisor.next_step, current_gait=s["gait"],
-                         target_gait=s["target"], phase=T.PHASE_TO_MSG[s["phase"]],
-                         plan=s["hops"], gain_policy=s["policy"], gain_index=s["gain_index"],
+        msg = GaitStatus(run_id=self.run_id, step_index=self.supervisor.next_step,
+                         current_gait=s["gait"], target_gait=s["target"],
+                         phase=T.PHASE_TO_MSG[s["phase"]], plan=s["hops"],
+                         gain_policy=s["policy"], gain_index=s["gain_index"],
                          error_norm=s["error_norm"], converged=s["converged"])
         if stamp is not None:
             msg.header.stamp = stamp
@@ -128,7 +147,8 @@ class GaitManagerNode(Node):
         resp.step_lengths = [g.step_length for g in gaits]
         resp.speeds = [g.speed for g in gaits]
         resp.step_durations = [g.step_duration for g in gaits]
-        resp.transitions = [f"{a}->{b}" for a, b in self.library.transitions]
+        resp.transitions = [f"{a}->{b}" for (a, b), tr in self.library.transitions.items()
+                            if tr.feasible]
         resp.current_gait = self.supervisor.gait if self.supervisor else ""
         return resp
 

@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/HybridState.msg"
   "msg/TorqueCommand.msg"
   "msg/ImpactEvent.msg"
+  "msg/Fault.msg"
   "msg/StepCommand.msg"
   "msg/GaitStatus.msg"
   "msg/SimStatus.msg"

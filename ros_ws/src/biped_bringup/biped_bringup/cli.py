@@ -26,6 +26,7 @@ NOT_SOURCED = ("biped-ros: cannot import {name!r}: the workspace is not sourced.
 def _imports():
     try:
         import rclpy  # noqa: F401
+
         import biped_interfaces  # noqa: F401
     except ImportError as exc:
         sys.exit(NOT_SOURCED.format(name=exc.name))
@@ -33,6 +34,7 @@ def _imports():
 
 def _client():
     import rclpy
+
     from biped_bringup.launcher import Client
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
@@ -41,6 +43,7 @@ def _client():
 
 def cmd_launch(args) -> int:
     import rclpy
+
     from biped_bringup import topics as T
     from biped_bringup.launcher import Client, System, run_scenario
     from biped_bringup.scenario import Scenario, load_scenario
@@ -88,12 +91,20 @@ def cmd_launch(args) -> int:
         rclpy.try_shutdown()
         system.stop()
     if args.report and system.record:
+        from biped_core.params import load_params
         from biped_core.report import build_report, format_table
-        summary = build_report(system.log_path, out / "report")
+        summary = build_report(system.log_path, out / "report", load_params())
         print(format_table(summary["steps_table"]))
         print(f"biped-ros: log {system.log_path}, report {out / 'report'}/")
-    if result is not None and result["status"] in ("FALLEN", "LOCKSTEP_TIMEOUT"):
-        return 1
+    if result is not None:
+        if result["status"] != "STEP_LIMIT":
+            print(f"biped-ros: the run failed: {result['status']}: {result['reason']}",
+                  file=sys.stderr)
+            return 1
+        if not result["physically_valid"]:
+            print(f"biped-ros: the run broke a physical limit ({len(result['violations'])} "
+                  f"violation(s)), first: {result['violations'][0]}", file=sys.stderr)
+            return 1
     return 0
 
 
@@ -127,6 +138,7 @@ def cmd_gaits(args) -> int:
 
 def cmd_status(args) -> int:
     import rclpy
+
     from biped_bringup.launcher import STATUS_NAMES
     from biped_bringup.topics import PHASE_TO_MSG
     c = _client()
@@ -157,6 +169,7 @@ def cmd_status(args) -> int:
 
 def cmd_replay(args) -> int:
     import rclpy
+
     from biped_bringup.replay import Replayer
     rclpy.init()
     node = Replayer(args.log)
@@ -175,6 +188,7 @@ def ros_bench(scenario: Path | None = None, runs: int = 3) -> dict:
     import statistics
     import subprocess
     import tempfile
+
     from biped_bringup.launcher import ros_env
     scenario = scenario or Path(__file__).resolve().parents[1] / "config" / "demo_scenario.yaml"
     if not scenario.is_file():

@@ -16,14 +16,19 @@ from pathlib import Path
 import rclpy
 from ament_index_python.packages import get_package_share_directory
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 from biped_bringup import topics as T
 from biped_bringup.scenario import Scenario
 from biped_core.errors import BipedError
 from biped_interfaces.msg import SimStatus
-from biped_interfaces.srv import (ApplyPush, ListGaits, ResetSimulation, SetGainPolicy,
-                                  TransitionToGait)
-from std_srvs.srv import Trigger
+from biped_interfaces.srv import (
+    ApplyPush,
+    ListGaits,
+    ResetSimulation,
+    SetGainPolicy,
+    TransitionToGait,
+)
 
 NODES = {  # name -> (python module, package holding config/<name>.yaml)
     T.SIM_NODE: ("biped_sim_node.node", "biped_sim_node"),
@@ -153,6 +158,10 @@ class Client(Node):
         self.sim_status = msg
         self.status_history.append(msg)
 
+    def run_status(self, run_id: int):
+        """The latest SimStatus of run ``run_id`` (None before its first)."""
+        return next((m for m in reversed(self.status_history) if m.run_id == run_id), None)
+
     def _on_gait(self, msg) -> None:
         self.gait_status = msg
 
@@ -214,6 +223,7 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
         timeout=30.0)
     if not resp.success:
         raise BipedError(f"reset refused: {resp.message}")
+    run = resp.run_id
     calls_done = []
     pending = {k: [c for c in scenario.calls if c.after_step == k] for k in scenario.breakpoints}
     t0 = time.monotonic()
@@ -221,22 +231,22 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
     deadline = time.monotonic() + timeout_per_step
     while True:
         rclpy.spin_once(client, timeout_sec=0.05)
-        st = client.sim_status
-        if client.impacts and client.impacts[-1].step_index != last_step:
-            last_step = client.impacts[-1].step_index
+        st = client.run_status(run)
+        mine = [m for m in client.impacts[-3:] if m.run_id == run]
+        if mine and mine[-1].step_index != last_step:
+            last_step = mine[-1].step_index
             deadline = time.monotonic() + timeout_per_step
         if st is not None and st.status == SimStatus.PAUSED and st.step_index in pending:
             for c in pending.pop(st.step_index):
                 r = client.call(c.call, make_request(c.call, c.args))
                 calls_done.append({"after_step": c.after_step, "call": c.call, "args": c.args,
                                    "response": response_dict(r)})
+                ok = getattr(r, "accepted", getattr(r, "success", False))
                 say(f"after step {c.after_step}: {c.call} {c.args} -> "
-                    f"{'accepted' if getattr(r, 'accepted', getattr(r, 'success', False)) else 'REJECTED'}"
-                    f": {r.message}")
+                    f"{'accepted' if ok else 'REJECTED'}: {r.message}")
             client.call("resume", Trigger.Request())
             deadline = time.monotonic() + timeout_per_step
-        if st is not None and st.status in (SimStatus.STEP_LIMIT, SimStatus.FALLEN,
-                                            SimStatus.LOCKSTEP_TIMEOUT):
+        if st is not None and st.ended:
             break
         if system.dead():
             name, code = next(iter(system.dead().items()))
@@ -245,11 +255,12 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
         if time.monotonic() > deadline:
             raise BipedError(f"no progress for {timeout_per_step:g} s after step {last_step}")
     wall = time.monotonic() - t0
-    end = client.sim_status
+    end = st
+    violations = [m.reason for m in client.status_history
+                  if m.run_id == run and m.status == SimStatus.CONSTRAINT_VIOLATED]
     result = {"status": STATUS_NAMES.get(end.status, str(end.status)), "reason": end.reason,
-              "steps": int(end.step_index), "wall_seconds": wall,
+              "run_id": run, "steps": int(end.step_index), "wall_seconds": wall,
               "sim_seconds": T.stamp_ns(end.header.stamp) * 1e-9, "calls": calls_done,
-              "violations": [m.reason for m in client.status_history
-                             if m.status == SimStatus.CONSTRAINT_VIOLATED]}
+              "physically_valid": not violations, "violations": violations}
     (system.out_dir / "run.json").write_text(json.dumps(result, indent=2))
     return result

@@ -14,14 +14,19 @@ import sys
 from pathlib import Path
 
 try:
+    import rclpy
     import yaml
     from ament_index_python.packages import get_package_share_directory
     from mcap.writer import CompressionType, Writer
     from rcl_interfaces.msg import ParameterDescriptor
-    import rclpy
     from rclpy.node import Node
-    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                           ReliabilityPolicy)
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import run_node

@@ -1,4 +1,4 @@
-"""The topics of the system, their types and QoS (DESIGN.md), and message conversions.
+"""The topics of the system, their types and QoS, and message conversions.
 
 One table, used by every node, the recorder and the replay, so that publishers,
 subscribers and the log agree. Conversions between messages and the core's types live
@@ -15,6 +15,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from biped_core.model import NQ, NU, NX
+from biped_core.modes import Phase, StepMode
 from biped_core.supervisor import StepPlan
 
 # Deep enough that a recorder lagging by a second of 1 kHz ticks loses nothing.
@@ -53,8 +54,10 @@ IMPACT = Topic("/biped/impact", "biped_interfaces/msg/ImpactEvent", QOS_LATCHED)
 STEP_COMMAND = Topic("/biped/step_command", "biped_interfaces/msg/StepCommand", QOS_LATCHED)
 GAIT_STATUS = Topic("/biped/gait_status", "biped_interfaces/msg/GaitStatus", QOS_LATCHED)
 SIM_STATUS = Topic("/biped/status", "biped_interfaces/msg/SimStatus", QOS_LATCHED)
+FAULT = Topic("/biped/fault", "biped_interfaces/msg/Fault", QOS_LATCHED)
 
-ALL_TOPICS = (CLOCK, JOINT_STATES, STATE, TORQUE, IMPACT, STEP_COMMAND, GAIT_STATUS, SIM_STATUS)
+ALL_TOPICS = (CLOCK, JOINT_STATES, STATE, TORQUE, IMPACT, STEP_COMMAND, GAIT_STATUS, SIM_STATUS,
+              FAULT)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 SIM_NODE = "biped_sim_node"
@@ -62,9 +65,9 @@ CONTROLLER_NODE = "controller_node"
 MANAGER_NODE = "gait_manager_node"
 RECORDER_NODE = "biped_recorder"
 
-MODE_TO_MSG = {"event": 0, "transition": 1, "nominal": 2}
+MODE_TO_MSG = {StepMode.EVENT: 0, StepMode.TRANSITION: 1, StepMode.NOMINAL: 2}
 MSG_TO_MODE = {v: k for k, v in MODE_TO_MSG.items()}
-PHASE_TO_MSG = {"walking": 0, "waiting": 1, "converging": 2}
+PHASE_TO_MSG = {Phase.WALKING: 0, Phase.WAITING: 1, Phase.CONVERGING: 2}
 
 
 def publisher(node, topic: Topic, lean: bool = False):
@@ -108,12 +111,12 @@ def plan_to_msg(plan: StepPlan, msg) -> None:
     msg.mode = MODE_TO_MSG[plan.mode]
     msg.gain_index = int(plan.gain_index)
     amp = np.asarray(plan.amplitude, dtype=float)
-    msg.beta = amp if plan.mode == "event" else np.zeros(NU)
-    msg.xi = amp if plan.mode == "transition" else np.zeros(NU)
+    msg.beta = amp if plan.mode == StepMode.EVENT else np.zeros(NU)
+    msg.xi = amp if plan.mode == StepMode.TRANSITION else np.zeros(NU)
     msg.desired_final_state = np.asarray(plan.x_desired, dtype=float)
-    msg.has_reference = plan.x_reference is not None
-    msg.reference_initial_state = (np.asarray(plan.x_reference, dtype=float)
-                                   if plan.x_reference is not None else np.zeros(NX))
+    msg.has_h_start = plan.h_start is not None
+    msg.h_start = (np.asarray(plan.h_start, dtype=float) if plan.h_start is not None
+                   else np.zeros(NX))
     msg.error_norm = float(plan.error_norm)
 
 
@@ -122,12 +125,12 @@ def msg_to_plan(msg) -> StepPlan:
     mode = MSG_TO_MODE.get(int(msg.mode))
     if mode is None:
         raise ValueError(f"unknown StepCommand mode {msg.mode}")
-    amp = np.asarray(msg.xi if mode == "transition" else msg.beta, dtype=float)
-    ref = np.asarray(msg.reference_initial_state, dtype=float) if msg.has_reference else None
+    amp = np.asarray(msg.xi if mode == StepMode.TRANSITION else msg.beta, dtype=float)
+    start = np.asarray(msg.h_start, dtype=float) if msg.has_h_start else None
     return StepPlan(step=int(msg.step_index), gait=msg.gait, mode=mode,
                     gain_index=int(msg.gain_index), amplitude=amp,
                     x_desired=np.asarray(msg.desired_final_state, dtype=float),
-                    x_reference=ref, error_norm=float(msg.error_norm))
+                    h_start=start, error_norm=float(msg.error_norm))
 
 
 __all__ = ["ALL_TOPICS", "BY_NAME", "NQ", "NU", "NX"]

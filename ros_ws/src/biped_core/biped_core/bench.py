@@ -13,10 +13,11 @@ from typing import Callable
 import numpy as np
 
 from .control import event_output
-from .hybrid import Simulator, settings_from_params
+from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NU
-from .params import Params
+from .modes import SimMode
+from .settings import StepSettings
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[float]]:
@@ -28,22 +29,22 @@ def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[flo
     return statistics.median(times), times
 
 
-def bench_step(params: Params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -> dict:
+def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -> dict:
     """step_ms: median wall time of one closed-loop step (continuous, tolerance 1e-9), over
     ``steps`` consecutive steps of the gait walked from a small perturbation; rhs_us: median
     cost of one closed-loop right-hand side; rhs_evals_per_step."""
-    from .supervisor import GaitSupervisor, walk
+    from .experiments import perturbed_state
+    from .supervisor import GaitSupervisor
     g = lib.gait(gait)
     sim = Simulator.from_params(params)
-    settings = settings_from_params(params, g.step_duration, rtol=1e-9, atol=1e-9)
-    x0 = g.x_star.copy()
-    x0[10:] += 0.03
-    sup = GaitSupervisor(lib, gait, "adaptive", params.feedback.algorithm_epsilon)
+    settings = StepSettings.from_params(params, g.step_duration, rtol=1e-9, atol=1e-9)
+    x0 = perturbed_state(g.x_star, 0.03)
+    sup = GaitSupervisor.from_params(params, lib, gait, "adaptive")
     sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)), settings)  # warm
     per_step = []
     evals = []
     x = x0
-    x_plus = sim.model.delta(x)
+    x_plus = sim.model.impact_map(x)
     for _ in range(steps):
         plan = sup.plan_step(x)
         out = plan.output(x_plus)
@@ -52,7 +53,7 @@ def bench_step(params: Params, lib: GaitLibrary, gait: str = "gait1", steps: int
         per_step.append(time.perf_counter() - t0)
         evals.append(rec.rhs_evals)
         x = rec.x_minus
-        x_plus = sim.model.delta(x)
+        x_plus = sim.model.impact_map(x)
     rhs = sim.closed_loop_rhs(event_output(g.x_plus, g.x_star, np.zeros(NU)))
     xs = g.x_plus
 
@@ -67,35 +68,35 @@ def bench_step(params: Params, lib: GaitLibrary, gait: str = "gait1", steps: int
             "real_time_factor_continuous": g.step_duration / statistics.median(per_step)}
 
 
-def bench_sampled(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+def bench_sampled(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
     """sampled_step_ms: one step in sampled mode at the control rate (the ROS plant's work)."""
     g = lib.gait(gait)
     sim = Simulator.from_params(params)
-    settings = settings_from_params(params, g.step_duration, mode="sampled")
+    settings = StepSettings.from_params(params, g.step_duration, mode=SimMode.SAMPLED)
     out = event_output(g.x_plus, g.x_star, np.zeros(NU))
     med, _ = _median_time(lambda: sim.simulate_step(g.x_plus, out, settings), 5)
     ticks = g.step_duration * params.control.control_rate
     return {"sampled_step_ms": 1e3 * med, "sampled_tick_us": 1e6 * med / ticks}
 
 
-def bench_jacobian(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+def bench_jacobian(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
     """jacobian_s: A and F at the fixed point (44 map evaluations over the cores)."""
     from .poincare import jacobians
     g = lib.gait(gait)
     t0 = time.perf_counter()
-    jacobians(params, g.x_star)
+    jacobians(params, g.x_star, StepSettings.from_params(params, g.step_duration))
     return {"jacobian_s": time.perf_counter() - t0}
 
 
-def bench_simulate(params: Params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+def bench_simulate(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
     """simulate_30_steps_s: the section-4 experiment (adaptive policy, 30 steps)."""
-    from .analysis import perturbation_experiment
+    from .experiments import perturbation_experiment
     med, _ = _median_time(lambda: perturbation_experiment(params, lib, gait, 0.03,
                                                           "adaptive", 30), 3)
     return {"simulate_30_steps_s": med}
 
 
-def bench_transition(params: Params, lib: GaitLibrary) -> dict:
+def bench_transition(params, lib: GaitLibrary) -> dict:
     """transition_design_s: the xi optimization gait2 -> gait1 from scratch."""
     from .transition import design_xi
     t0 = time.perf_counter()
@@ -104,11 +105,12 @@ def bench_transition(params: Params, lib: GaitLibrary) -> dict:
             "transition_design_evaluations": res.evaluations}
 
 
-def bench_gait_design(params: Params, lib: GaitLibrary) -> dict:
+def bench_gait_design(params, lib: GaitLibrary) -> dict:
     """gait_design_s: one gait (L = 0.16 m) designed from the paper's gait-1 start."""
     from .gait_design import GaitSpec, design_gait
     t0 = time.perf_counter()
-    res = design_gait(params, GaitSpec.from_params(params, 0.16), [lib.gait("gait1").x_star])
+    g1 = lib.gait("gait1")
+    res = design_gait(params, GaitSpec.from_params(params, 0.16, g1.step_duration), [g1.x_star])
     return {"gait_design_s": time.perf_counter() - t0, "gait_design_cost": res.cost,
             "gait_design_evaluations": res.evaluations, "gait_design_feasible": res.feasible}
 
@@ -118,7 +120,7 @@ def machine() -> dict:
             "machine": platform.machine()}
 
 
-def run(params: Params, lib: GaitLibrary, only: list[str] | None = None,
+def run(params, lib: GaitLibrary, only: list[str] | None = None,
         extra: dict[str, Callable[[], dict]] | None = None) -> dict:
     """All benchmarks (or the named groups) as one dict."""
     groups: dict[str, Callable[[], dict]] = {

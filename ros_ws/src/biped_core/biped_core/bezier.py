@@ -17,7 +17,6 @@ import numpy as np
 
 from .model import NQ, theta, theta_dot
 
-
 # Bernstein -> power basis: h(s) = [1, s, s^2, s^3] @ (BERNSTEIN_TO_POWER @ alpha).
 BERNSTEIN_TO_POWER = np.array([[1.0, 0.0, 0.0, 0.0],
                                [-3.0, 3.0, 0.0, 0.0],
@@ -27,7 +26,8 @@ BERNSTEIN_TO_POWER = np.array([[1.0, 0.0, 0.0, 0.0],
 
 @dataclass(frozen=True)
 class Bezier:
-    """h(theta) = sum_k alpha_k C(3,k) s^k (1-s)^(3-k), s = (theta-theta_ini)/(theta_f-theta_ini)."""
+    """h(theta) = sum_k alpha_k C(3,k) s^k (1-s)^(3-k), eq. (9), with
+    s = (theta - theta_ini) / (theta_f - theta_ini)."""
 
     alpha: np.ndarray       # (4, 6): one row per coefficient alpha_0..alpha_3
     theta_ini: float

@@ -11,19 +11,20 @@ import json
 import sys
 from pathlib import Path
 
-from . import analysis
+from . import analysis, experiments, robustness
 from .errors import BipedError
 from .library import DEFAULT_LIBRARY_FILE, load_library, save_library
 from .params import load_params
+from .serialize import plain
 
 
 def _emit(data: dict, as_json: bool, text=None) -> None:
     if as_json:
-        print(json.dumps(analysis.jsonable(data), indent=2))
+        print(json.dumps(plain(data), indent=2))
     elif text is not None:
         print(text(data))
     else:
-        for k, v in analysis.jsonable(data).items():
+        for k, v in plain(data).items():
             print(f"{k}: {v}")
 
 
@@ -35,6 +36,16 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def _load(args):
     return load_params(args.params), load_library(args.library)
+
+
+def _verdict_line(d: dict) -> str:
+    """One line on the physical validity of a walk summary."""
+    if d["physically_valid"]:
+        return "physically valid: every step met every physical constraint"
+    f = d["first_violation"]
+    n = sum(1 for v in d["violations_per_step"] if v)
+    first = d["violations_per_step"][f["step"] - 1][0]
+    return f"NOT physically valid: {n} step(s) broke a physical constraint, first {first}"
 
 
 def cmd_gait_list(args) -> None:
@@ -55,7 +66,8 @@ def cmd_gait_check(args) -> None:
 
 
 def cmd_gait_design(args) -> None:
-    from .gait_design import GaitSpec, design_library_gait
+    from .gait_design import GaitSpec
+    from .library_build import design_library_gait
     params, lib = _load(args)
     if args.name in lib.gaits and not args.replace:
         raise BipedError(f"the library already has a gait {args.name!r} (use --replace)")
@@ -65,7 +77,8 @@ def cmd_gait_design(args) -> None:
         lib.gaits, key=lambda n: abs(lib.gaits[n].step_length - args.step_length))} &
         set(lib.gaits))
     starts = [lib.gait(n).x_star for n in names]
-    spec = GaitSpec.from_params(params, args.step_length, args.speed, args.torque_bound)
+    spec = GaitSpec.from_params(params, args.step_length, lib.gait(names[0]).step_duration,
+                                args.speed, args.torque_bound)
     say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
     gait = design_library_gait(params, args.name, spec, starts, names, say=say)
     lib.gaits[args.name] = gait
@@ -81,7 +94,7 @@ def cmd_gait_design(args) -> None:
 
 
 def cmd_library_build(args) -> None:
-    from .gait_design import build_library
+    from .library_build import build_library
     from .paths import LIBRARY_SPEC_FILE, read_yaml
     params = load_params(args.params)
     spec = read_yaml(args.spec or LIBRARY_SPEC_FILE, "library spec")
@@ -123,9 +136,10 @@ def cmd_simulate(args) -> None:
     params, lib = _load(args)
     if args.steps < 1:
         raise BipedError("--steps must be at least 1")
-    data, _ = analysis.perturbation_experiment(
+    data, _ = experiments.perturbation_experiment(
         params, lib, args.gait, args.perturb_velocity, args.policy, args.steps,
-        perturb_all=args.perturb_all, mode=args.mode, x0=_parse_state(args.state))
+        perturb_all=args.perturb_all, mode=args.mode, x0=_parse_state(args.state),
+        stop_on_violation=args.stop_on_violation)
 
     def text(d):
         rows = [f"{'step':>4s} {'n_k':>3s} {'|beta|':>9s} {'|dx|':>10s} {'peak u':>7s}"]
@@ -133,6 +147,7 @@ def cmd_simulate(args) -> None:
                                              d["error_per_step"], d["peak_torque_per_step"]), 1):
             rows.append(f"{k:4d} {n:3d} {b:9.2e} {e:10.3e} {u:7.3f}")
         rows.append(f"steps to converge: {d['steps_to_converge']}; fell: {d['fell']}")
+        rows.append(_verdict_line(d))
         return "\n".join(rows)
     _emit(data, args.json, text)
 
@@ -140,8 +155,8 @@ def cmd_simulate(args) -> None:
 def cmd_demo(args) -> None:
     params, lib = _load(args)
     for name in args.gaits:
-        data, _ = analysis.perturbation_experiment(params, lib, name, args.perturb_velocity,
-                                                   args.policy, args.steps, mode=args.mode)
+        data, _ = experiments.perturbation_experiment(params, lib, name, args.perturb_velocity,
+                                                      args.policy, args.steps, mode=args.mode)
         print(f"\n{name}: {args.steps} steps, policy {args.policy}, {args.mode} mode, "
               f"{args.perturb_velocity} rad/s on dq3..dq8")
         print(f"{'step':>4s} {'gait':>6s} {'n_k':>3s} {'|dx|':>10s} {'peak u [N m]':>12s} "
@@ -151,12 +166,13 @@ def cmd_demo(args) -> None:
                   f"{data['error_per_step'][k]:10.3e} {data['peak_torque_per_step'][k]:12.3f}")
         print(f"converged (|dx| < {params.feedback.convergence_tol:g}) at step "
               f"{data['steps_to_converge']}; fell: {data['fell']}")
+        print(_verdict_line(data))
 
 
 def cmd_bench(args) -> None:
     from . import bench
     params, lib = _load(args)
-    print(json.dumps(analysis.jsonable(bench.run(params, lib, args.only)), indent=2))
+    print(json.dumps(plain(bench.run(params, lib, args.only)), indent=2))
 
 
 def cmd_transition_design(args) -> None:
@@ -175,9 +191,10 @@ def cmd_transition_design(args) -> None:
 
 def cmd_transition_simulate(args) -> None:
     params, lib = _load(args)
-    data, _ = analysis.transition_experiment(params, lib, args.source, args.target,
-                                             baseline=args.baseline, mode=args.mode,
-                                             steps_after=args.steps)
+    data, _ = experiments.transition_experiment(params, lib, args.source, args.target,
+                                                baseline=args.baseline, mode=args.mode,
+                                                steps_after=args.steps,
+                                                stop_on_violation=args.stop_on_violation)
     _emit(data, args.json)
 
 
@@ -196,9 +213,9 @@ def cmd_reproduce(args) -> None:
 
 def cmd_report(args) -> None:
     from .report import build_report, format_table
-    summary = build_report(args.log, args.out)
+    summary = build_report(args.log, args.out, load_params(args.params))
     if args.json:
-        print(json.dumps(analysis.jsonable({k: v for k, v in summary.items()
+        print(json.dumps(plain({k: v for k, v in summary.items()
                                             if k != "steps_table"}), indent=2))
     else:
         print(format_table(summary["steps_table"]))
@@ -211,18 +228,17 @@ def cmd_robustness(args) -> None:
     params, lib = _load(args)
     if args.samples < 1 or any(s <= 0 for s in args.sizes):
         raise BipedError("--samples must be >= 1 and every --sizes value > 0")
-    from .gains import check_policy
+    from .scheduler import check_policy
     for policy in args.policy:
         check_policy(policy, list(lib.gait(args.gait).gains))
-    maps = [analysis.robustness_map(params, lib, args.gait, policy, tuple(args.sizes),
-                                    args.samples, args.seed, args.steps, args.all_velocities)
-            for policy in args.policy]
+    maps = robustness.robustness_maps(params, lib, [args.gait], args.policy, tuple(args.sizes),
+                                      args.samples, args.seed, args.steps, args.all_velocities)
     data = {"gait": args.gait, "seed": args.seed, "maps": maps}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "robustness.json").write_text(json.dumps(analysis.jsonable(data), indent=2))
-        analysis.plot_robustness(maps, out / "robustness.png")
+        (out / "robustness.json").write_text(json.dumps(plain(data), indent=2))
+        robustness.plot_robustness(maps, out / "robustness.png", params.feedback.convergence_tol)
         data["plot"] = str(out / "robustness.png")
 
     def text(d):
@@ -258,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=cmd_gait_design)
-    p = gait.add_parser("check", help="MODEL.md checks for one gait")
+    p = gait.add_parser("check", help="the model checks of docs/model.md for one gait")
     _common(p)
     p.add_argument("--gait", required=True)
     p.set_defaults(func=cmd_gait_check)
@@ -290,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
     p.add_argument("--state", help="start from this pre-impact state instead (16 numbers)")
+    p.add_argument("--stop-on-violation", action="store_true",
+                   help="end the walk at the first step that breaks a physical constraint")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("demo", help="offline demo: walk each gait and print a per-step table")
@@ -317,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline", choices=("direct", "naive"))
     p.add_argument("--steps", type=int, help="steps after the request (default: 20 per hop)")
     p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
+    p.add_argument("--stop-on-violation", action="store_true",
+                   help="end the walk at the first step that breaks a physical constraint")
     p.set_defaults(func=cmd_transition_simulate)
 
     p = sub.add_parser("reproduce", help="the paper's tables and figures next to ours")
@@ -327,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="a run's report from its MCAP log alone")
     p.add_argument("log")
+    p.add_argument("--params", help="the run's parameter file (default: the shipped robot.yaml)")
     p.add_argument("--out", required=True)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_report)
@@ -336,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gait", required=True)
     p.add_argument("--policy", nargs="+", default=["adaptive"],
                    help="one or more of adaptive, K1..K4, none (one curve each)")
-    p.add_argument("--sizes", type=float, nargs="+", default=list(analysis.ROBUSTNESS_SIZES),
+    p.add_argument("--sizes", type=float, nargs="+", default=list(robustness.ROBUSTNESS_SIZES),
                    help="perturbation sizes [rad/s]")
     p.add_argument("--samples", type=int, default=24, help="random directions per size")
     p.add_argument("--seed", type=int, default=1)

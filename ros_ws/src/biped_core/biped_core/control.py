@@ -24,16 +24,15 @@ from scipy.linalg.lapack import dgesv
 
 from .bezier import Bezier, Bump, bezier_between, shaping_bump, transition_bump
 from .model import NQ, NU, BipedModel
+from .modes import StepMode
 from .params import ControlParams
-
-OUTPUT_KINDS = ("event", "transition", "nominal")
 
 
 @dataclass(frozen=True)
 class Output:
     """y = q_a - bezier(theta) - amplitude * bump(theta)."""
 
-    kind: str
+    kind: StepMode
     bezier: Bezier
     amplitude: np.ndarray       # beta (eq. 13) or xi (eq. 24), 6 values [rad]
     bump: Bump
@@ -60,21 +59,21 @@ class Output:
 def event_output(x_plus: np.ndarray, x_minus_desired: np.ndarray, beta: np.ndarray) -> Output:
     """Eq. (12): h_e from the actual x^+ to the desired x^-, plus h_s(theta, beta)."""
     bz = bezier_between(x_plus, x_minus_desired)
-    return Output("event", bz, np.asarray(beta, dtype=float).copy(),
+    return Output(StepMode.EVENT, bz, np.asarray(beta, dtype=float).copy(),
                   shaping_bump(bz.theta_ini, bz.theta_f))
 
 
 def transition_output(x_plus_from: np.ndarray, x_minus_to: np.ndarray, xi: np.ndarray) -> Output:
     """Eq. (23): h_T from (x^+)_2 to (x^-)_1, plus h_m(theta, xi) of eq. (24)."""
     bz = bezier_between(x_plus_from, x_minus_to)
-    return Output("transition", bz, np.asarray(xi, dtype=float).copy(),
+    return Output(StepMode.TRANSITION, bz, np.asarray(xi, dtype=float).copy(),
                   transition_bump(bz.theta_ini, bz.theta_f))
 
 
 def nominal_output(x_plus_nominal: np.ndarray, x_minus_nominal: np.ndarray) -> Output:
     """Eq. (8): the gait's own h_d (from its x^+ = Delta(x*) to x*), with no correction."""
     bz = bezier_between(x_plus_nominal, x_minus_nominal)
-    return Output("nominal", bz, np.zeros(NU), shaping_bump(bz.theta_ini, bz.theta_f))
+    return Output(StepMode.NOMINAL, bz, np.zeros(NU), shaping_bump(bz.theta_ini, bz.theta_f))
 
 
 class Controller:
@@ -93,14 +92,6 @@ class Controller:
         # kp * q_a + kd * dq_a as one product with the state.
         self._pd = np.hstack([np.zeros((NU, 2)), self.kp * np.eye(NU),
                               np.zeros((NU, 2)), self.kd * np.eye(NU)])
-
-    def outputs(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """y and dy/dt of the output at state x."""
-        q, dq = x[:NQ], x[NQ:]
-        th = -q[0] - 0.5 * q[2]
-        dth = -dq[0] - 0.5 * dq[2]
-        h, dh, _ = output.evaluate(th)
-        return q[2:] - h, dq[2:] - dh * dth
 
     def acceleration(self, output: Output, x: np.ndarray) -> np.ndarray:
         """ddq of the closed loop at state x.

@@ -3,8 +3,9 @@
 Per gait it holds what was published (if anything) and what was computed from it: the
 fixed point x* of P(x; x, 0) (``poincare.periodic_gait``), x^+ = Delta(x*), the step's
 geometry and timing, the open-loop eigenvalues, the gains K1..K4 and their closed-loop
-eigenvalues. Per ordered pair of gaits it holds the transition parameters xi (eq. 25).
-Every entry says whether it is ``published`` or ``designed``; computed values sit under
+eigenvalues, and the fixed point of the sampled (zero-order hold) loop. Per ordered pair of
+gaits it holds the transition parameters xi (eq. 25) with the design's verdict. Every
+entry says whether it is ``published`` or ``designed``; computed values sit under
 ``computed``.
 """
 from __future__ import annotations
@@ -20,6 +21,7 @@ from .errors import ConfigError, UnknownGaitError
 from .model import NU, NX
 from .params import number_field
 from .paths import DEFAULT_LIBRARY_FILE, read_yaml
+from .serialize import plain
 
 FORMAT = "biped-gait-library"
 VERSION = 1
@@ -44,7 +46,7 @@ class Gait:
     gains: dict[str, np.ndarray] = field(default_factory=dict)
     closed_loop_eigenvalues: dict[str, list] = field(default_factory=dict)
     design: dict = field(default_factory=dict)
-    sampled: dict = field(default_factory=dict)   # {control_rate, x_star, residual}
+    sampled: dict = field(default_factory=dict)   # {control_rate, fixed_point, residual, ...}
 
 
 @dataclass
@@ -55,6 +57,12 @@ class TransitionParams:
     target: str
     xi: np.ndarray
     info: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        """Whether its design met (26) and every physical constraint: only a feasible
+        transition is ever walked."""
+        return bool(self.info.get("feasible", False))
 
 
 @dataclass
@@ -79,14 +87,15 @@ class GaitLibrary:
     def names(self) -> list[str]:
         return list(self.gaits)
 
-    def reference_points(self, mode: str, control_rate: float) -> dict[str, np.ndarray]:
-        """The state each gait's walk converges to in a simulation mode: x* in continuous
-        time, the stored sampled-loop fixed point for the sampled mode at its control rate
-        (gaits without one for that rate fall back to x*)."""
+    def references(self, mode: str, control_rate: float) -> dict[str, np.ndarray]:
+        """The state each gait's walk converges to in a simulation mode (the reference of
+        dx in eq. 15): x* in continuous time, the stored fixed point of the sampled loop in
+        the sampled mode at its control rate (gaits without one for that rate: x*)."""
         if mode != "sampled":
-            return {}
-        return {n: g.sampled["x_star"] for n, g in self.gaits.items()
-                if g.sampled and abs(g.sampled["control_rate"] - control_rate) < 1e-9}
+            return {n: g.x_star for n, g in self.gaits.items()}
+        return {n: (g.sampled["fixed_point"] if g.sampled and abs(
+                    g.sampled["control_rate"] - control_rate) < 1e-9 else g.x_star)
+                for n, g in self.gaits.items()}
 
 
 # ---- parsing ----------------------------------------------------------------------------------
@@ -133,8 +142,8 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
     published = doc.get("published") or {}
     sampled = dict(comp.get("sampled") or {})
     if sampled:
-        sampled["x_star"] = _vector(_require(sampled, "x_star", f"{cw}.sampled"), NX,
-                                    f"{cw}.sampled.x_star")
+        sampled["fixed_point"] = _vector(_require(sampled, "fixed_point", f"{cw}.sampled"),
+                                         NX, f"{cw}.sampled.fixed_point")
         sampled["control_rate"] = number_field(sampled, "control_rate", f"{cw}.sampled")
     if source == "published":
         _vector(_require(published, "x_minus", f"{where}.published"), NX,
@@ -191,21 +200,6 @@ def load_library(path: str | Path | None = None) -> GaitLibrary:
 
 
 # ---- writing ----------------------------------------------------------------------------------
-def _plain(value: Any) -> Any:
-    """numpy -> plain Python for YAML (floats keep their full repr precision)."""
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (np.floating, float)):
-        return float(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    return value
-
-
 def eigen_pairs(ev: np.ndarray, n: int | None = None) -> list[list[float]]:
     """Eigenvalues as [re, im] pairs (the first n, already sorted)."""
     ev = np.asarray(ev)[:n] if n else np.asarray(ev)
@@ -232,8 +226,8 @@ def library_document(lib: GaitLibrary) -> dict:
         gaits[name] = entry
     transitions = [{"from": t.source, "to": t.target, "xi": t.xi, **t.info}
                    for t in lib.transitions.values()]
-    return _plain({"format": FORMAT, "version": VERSION, "notes": lib.notes,
-                   "gaits": gaits, "transitions": transitions})
+    return plain({"format": FORMAT, "version": VERSION, "notes": lib.notes,
+                   "gaits": gaits, "transitions": transitions}, nonfinite_as_none=False)
 
 
 def save_library(lib: GaitLibrary, path: str | Path) -> None:

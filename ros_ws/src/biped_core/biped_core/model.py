@@ -1,10 +1,11 @@
 """The five-link 3D biped: kinematics, dynamics (eq. 1), impact (eq. 3), relabeling and
 symmetry (eqs. 4, 6, 7), built with Pinocchio from the parameter file.
 
-Conventions are those of MODEL.md. In single support the stance foot is the world origin
-and q = [q1..q8]; the stance leg is the one whose swing hip lies at +W along the torso's y
-axis. The mirrored stance (``mirrored=True``) uses -W; the symmetry Pi maps one onto the
-other, so the hybrid model (7) needs only the +W model and Delta = Psi * Delta_1^2.
+Conventions are those of docs/model.md. In single support the stance foot is the world
+origin and q = [q1..q8]; the stance leg is the one whose swing hip lies at +W along the
+torso's y axis. The mirrored stance (``mirrored=True``) uses -W; the symmetry matrix Pi of
+eq. (6) maps one onto the other, so the hybrid model (7) needs only the +W model and the
+impact map Delta = Psi * Delta_1^2.
 """
 from __future__ import annotations
 
@@ -21,8 +22,9 @@ NX = 2 * NQ                 # state x = [q, dq]
 NU = 6                      # actuated joints q3..q8
 NQE = NQ + 4                # extended coordinates [x_st, y_st, z_st, q0, q1..q8] (eq. 3)
 
-PI = np.diag([1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])       # eq. (6)
-PSI = np.block([[PI, np.zeros((NQ, NQ))], [np.zeros((NQ, NQ)), PI]])
+# The symmetry of eq. (6): MIRROR_Q is the paper's Pi (it mirrors q), MIRROR_X its Psi.
+MIRROR_Q = np.diag([1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+MIRROR_X = np.block([[MIRROR_Q, np.zeros((NQ, NQ))], [np.zeros((NQ, NQ)), MIRROR_Q]])
 B = np.vstack([np.zeros((2, NU)), np.eye(NU)])                 # actuation matrix of eq. (1)
 PHASE_ROW = np.array([-1.0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # theta = -q1 - q3/2
 SWAP_ACTUATED = np.arange(7, 1, -1)   # new [q3..q8] = old [q8, q7, ..., q3] (indices 7..2)
@@ -65,11 +67,11 @@ def physical_joints(q: np.ndarray, dq: np.ndarray, u: np.ndarray | None, stance:
 
     The model state is always in the right-stance convention (swing hip at +W); with the
     left leg in stance it is the mirror image (eq. 6), so the physical roll angles are the
-    model's with the sign of Pi. Feet carry no actuator: their effort is 0.
+    model's with the sign of MIRROR_Q. Feet carry no actuator: their effort is 0.
     """
     if stance not in _PHYSICAL_INDEX:
         raise InputError(f"stance leg must be {STANCE_RIGHT} (right) or {STANCE_LEFT} (left)")
-    sign = np.diag(PI) if stance == STANCE_LEFT else np.ones(NQ)
+    sign = np.diag(MIRROR_Q) if stance == STANCE_LEFT else np.ones(NQ)
     idx = list(_PHYSICAL_INDEX[stance])
     effort = np.zeros(NQ) if u is None else np.concatenate([[0.0, 0.0], u]) * sign
     return (q * sign)[idx], (dq * sign)[idx], effort[idx]
@@ -198,7 +200,8 @@ class BipedModel:
 
     def dynamics_terms(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(D, H) in one call; the arrays are Pinocchio's buffers, valid until the next call."""
-        return pin.crba(self.ss, self.ss_data, q), pin.nonLinearEffects(self.ss, self.ss_data, q, dq)
+        ss, data = self.ss, self.ss_data
+        return pin.crba(ss, data, q), pin.nonLinearEffects(ss, data, q, dq)
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ddq = D^-1 (B u - H), eq. (2)."""
@@ -240,9 +243,6 @@ class BipedModel:
         dq = x[NQ:] + np.linalg.solve(self.mass_matrix(q), J.T @ p)
         return np.concatenate([q, dq])
 
-    def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> float:
-        return float(0.5 * dq @ self.mass_matrix(q) @ dq)
-
     # ---- impact, eq. (3), relabeling and symmetry, eqs. (4), (6), (7) -------------------
     def swing_constraint_jacobian(self, qe: np.ndarray) -> np.ndarray:
         """E_sw = d[x_sw, y_sw, z_sw, q0_sw]/dq_e (4 x 12) of eq. (3)."""
@@ -254,7 +254,8 @@ class BipedModel:
         return np.vstack([J[:3], yaw_row])
 
     def impact(self, x_minus: np.ndarray) -> ImpactResult:
-        """Impact map (eq. 3) at x^-, then relabeling and the symmetry Psi: x^+ = Delta(x^-)."""
+        """Impact (eq. 3) at x^-, then relabeling and the symmetry Psi: x^+ = Delta(x^-), with
+        the impulses, energies and lift-off velocity of the impact."""
         x_minus = as_state(x_minus, "pre-impact state")
         q, dq = x_minus[:NQ], x_minus[NQ:]
         qe = np.concatenate([np.zeros(4), q])
@@ -277,13 +278,13 @@ class BipedModel:
         q_new = np.concatenate([[pitch, roll], q[SWAP_ACTUATED]])
         dq_new = np.concatenate([[dpitch, droll], dqe_plus[4:][SWAP_ACTUATED]])
         # The relabeled robot is the mirror image of this model: Psi maps it back (eq. 7).
-        x_plus = PSI @ np.concatenate([q_new, dq_new])
+        x_plus = MIRROR_X @ np.concatenate([q_new, dq_new])
         return ImpactResult(
             x_plus=x_plus, dqe_plus=dqe_plus, impulse=impulse,
             kinetic_energy_before=float(0.5 * dqe @ De @ dqe),
             kinetic_energy_after=float(0.5 * dqe_plus @ De @ dqe_plus),
             liftoff_velocity=float(dqe_plus[2]), swing_foot=foot)
 
-    def delta(self, x_minus: np.ndarray) -> np.ndarray:
-        """Delta = Psi * Delta_1^2 of eq. (7)."""
+    def impact_map(self, x_minus: np.ndarray) -> np.ndarray:
+        """The impact map Delta = Psi * Delta_1^2 of eq. (7): x^+ = Delta(x^-)."""
         return self.impact(x_minus).x_plus

@@ -136,8 +136,9 @@ def parse_params(doc: Any, path: str = "<params>") -> Params:
     for i, row in enumerate(rows):
         if not isinstance(row, dict) or "name" not in row:
             raise ConfigError(f"{path}:feedback.dlqr[{i}]: expected {{name, Q, R}}")
-        weights.append(DlqrWeight(str(row["name"]), _positive(row, "Q", f"{path}:feedback.dlqr[{i}]"),
-                                  _positive(row, "R", f"{path}:feedback.dlqr[{i}]")))
+        where = f"{path}:feedback.dlqr[{i}]"
+        weights.append(DlqrWeight(str(row["name"]), _positive(row, "Q", where),
+                                  _positive(row, "R", where)))
     feedback = FeedbackParams(tuple(weights), _positive(f, "algorithm_epsilon", f"{path}:feedback"),
                               _positive(f, "convergence_tol", f"{path}:feedback"))
     t = _section(doc, "transition", path)

@@ -12,18 +12,18 @@ given (e.g. published) state by a Gauss-Newton iteration.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-import multiprocessing as mp
 
 import numpy as np
 
+from . import finite_diff
 from .control import event_output
 from .errors import BipedError
-from .hybrid import STRICT_TOL, Simulator, StepRecord, StepSettings
+from .hybrid import Simulator
 from .model import NQ, NU, NX
-from .params import Params
+from .parallel import pmap, simulator
+from .records import StepRecord
+from .settings import StepSettings
 
 JACOBIAN_STEP_X = 1e-4
 JACOBIAN_STEP_BETA = 1e-4
@@ -33,17 +33,10 @@ class MapUndefined(BipedError):
     """The step from this state does not reach the switching surface (a fall)."""
 
 
-def strict_settings(base: StepSettings | None = None) -> StepSettings:
-    """Continuous mode at tolerance 1e-12, for fixed points and Jacobians."""
-    base = base or StepSettings()
-    return StepSettings(mode="continuous", rtol=STRICT_TOL, atol=STRICT_TOL,
-                        t_max=base.t_max, hip_height_min=base.hip_height_min)
-
-
 def poincare_step(sim: Simulator, x_minus: np.ndarray, x_desired: np.ndarray,
                   beta: np.ndarray, settings: StepSettings) -> StepRecord:
     """One application of P (eq. 14) from the pre-impact state ``x_minus``, with its record."""
-    x_plus = sim.model.delta(x_minus)
+    x_plus = sim.model.impact_map(x_minus)
     rec = sim.simulate_step(x_plus, event_output(x_plus, x_desired, beta), settings)
     if not rec.impacted:
         raise MapUndefined(f"the step does not reach the switching surface: {rec.fall}")
@@ -56,29 +49,14 @@ def poincare_map(sim: Simulator, x_minus: np.ndarray, x_desired: np.ndarray,
     return poincare_step(sim, x_minus, x_desired, beta, settings).x_minus
 
 
-# ---- parallel evaluation ------------------------------------------------------------------
-_WORKER: dict = {}
+def _map_task(task) -> np.ndarray:
+    params, x_minus, x_desired, beta, settings = task
+    return poincare_map(simulator(params), x_minus, x_desired, beta, settings)
 
 
-def _init_worker(params: Params) -> None:
-    _WORKER["sim"] = Simulator.from_params(params)
-
-
-def _eval_task(task):
-    x_minus, x_desired, beta, settings = task
-    return poincare_map(_WORKER["sim"], x_minus, x_desired, beta, settings)
-
-
-def evaluate_many(params: Params, tasks: list, workers: int | None = None) -> list[np.ndarray]:
-    """Evaluate P for many (x_minus, x_desired, beta, settings) tasks over the machine's cores."""
-    workers = workers or os.cpu_count() or 1
-    if workers <= 1 or len(tasks) < 4:
-        _init_worker(params)
-        return [_eval_task(t) for t in tasks]
-    ctx = mp.get_context("fork")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(params,)) as pool:
-        return list(pool.map(_eval_task, tasks, chunksize=max(1, len(tasks) // (4 * workers))))
+def maps(params, points, settings: StepSettings, desc: str | None = None) -> list[np.ndarray]:
+    """P at many (x_minus, x_desired, beta) points, in parallel (``parallel.pmap``)."""
+    return pmap(_map_task, [(params, x, xd, b, settings) for x, xd, b in points], desc)
 
 
 @dataclass(frozen=True)
@@ -96,51 +74,43 @@ class Linearization:
         return ev[np.argsort(-np.abs(ev))]
 
 
-def jacobians(params: Params, x_star: np.ndarray, settings: StepSettings | None = None,
-              step_x: float = JACOBIAN_STEP_X, step_beta: float = JACOBIAN_STEP_BETA,
-              workers: int | None = None) -> Linearization:
+def jacobians(params, x_star: np.ndarray, settings: StepSettings,
+              step_x: float = JACOBIAN_STEP_X, step_beta: float = JACOBIAN_STEP_BETA
+              ) -> Linearization:
     """A = dP/dx and F = dP/dbeta at the fixed point x*, by central differences.
 
-    Step sizes: with the map evaluated at tolerance tau = 1e-12 (``strict_settings``), the
-    central-difference error is about h^2 |P'''| / 6 + tau / h, smallest near
+    Step sizes: with the map evaluated at tolerance tau = 1e-12 (``StepSettings.strict``),
+    the central-difference error is about h^2 |P'''| / 6 + tau / h, smallest near
     h = (3 tau / |P'''|)^(1/3) ~ 1e-4 for |P'''| ~ 1 (angles in rad, rates in rad/s, beta in
     rad are all of order one), where both terms are ~1e-8, i.e. A and F are good to about
     eight digits. A perturbation of x moves it off S by O(h); P is defined for any state
     near S (the step starts from Delta(x)), so no projection is needed.
 
-    The 2 x (16 + 6) evaluations are independent and run in parallel.
+    The 2 x (16 + 6) evaluations are independent and run in one parallel sweep.
     """
-    settings = strict_settings(settings)
+    strict = settings.strict()
     zero = np.zeros(NU)
-    tasks = []
-    for i in range(NX):
-        e = np.zeros(NX)
-        e[i] = step_x
-        tasks += [(x_star + e, x_star, zero, settings), (x_star - e, x_star, zero, settings)]
-    for j in range(NU):
-        b = np.zeros(NU)
-        b[j] = step_beta
-        tasks += [(x_star, x_star, b, settings), (x_star, x_star, -b, settings)]
-    out = evaluate_many(params, tasks, workers)
-    A = np.column_stack([(out[2 * i] - out[2 * i + 1]) / (2 * step_x) for i in range(NX)])
-    F = np.column_stack([(out[2 * (NX + j)] - out[2 * (NX + j) + 1]) / (2 * step_beta)
-                         for j in range(NU)])
-    return Linearization(A, F, x_star.copy())
+    xs = finite_diff.points(x_star, step_x)
+    bs = finite_diff.points(zero, step_beta)
+    out = maps(params, [(x, x_star, zero) for x in xs] + [(x_star, x_star, b) for b in bs],
+               strict)
+    A = finite_diff.quotients(out[:len(xs)], step_x)
+    F = finite_diff.quotients(out[len(xs):], step_beta)
+    return Linearization(A, F, np.array(x_star, dtype=float))
 
 
 # ---- periodic gaits -------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FixedPointResult:
-    x_star: np.ndarray
-    residual: float         # ||P(x*; x*, 0) - x*||
+    x: np.ndarray           # the fixed point of the map solved for
+    residual: float         # ||P(x) - x||
     iterations: int
     history: tuple[float, ...]
 
 
-def closed_loop_fixed_point(params: Params, x_desired: np.ndarray, settings: StepSettings,
+def closed_loop_fixed_point(params, x_desired: np.ndarray, settings: StepSettings,
                             x0: np.ndarray | None = None, tol: float = 1e-12,
-                            max_iter: int = 10, step: float = 1e-6,
-                            workers: int | None = None) -> FixedPointResult:
+                            max_iter: int = 10, step: float = 1e-6) -> FixedPointResult:
     """Fixed point of x -> P(x; x_desired, 0) in a given simulation mode, by Newton.
 
     A gait's x* is a fixed point of its own continuous-time map; the sampled (zero-order
@@ -156,13 +126,8 @@ def closed_loop_fixed_point(params: Params, x_desired: np.ndarray, settings: Ste
     for it in range(1, max_iter + 1):
         if history[-1] < tol:
             return FixedPointResult(x, history[-1], it - 1, tuple(history))
-        tasks = []
-        for i in range(NX):
-            e = np.zeros(NX)
-            e[i] = step
-            tasks += [(x + e, x_desired, zero, settings), (x - e, x_desired, zero, settings)]
-        out = evaluate_many(params, tasks, workers)
-        A = np.column_stack([(out[2 * i] - out[2 * i + 1]) / (2 * step) for i in range(NX)])
+        A = finite_diff.jacobian(
+            lambda pts: maps(params, [(p, x_desired, zero) for p in pts], settings), x, step)
         x = x - np.linalg.solve(A - np.eye(NX), r)
         r = poincare_map(sim, x, x_desired, zero, settings) - x
         history.append(float(np.linalg.norm(r)))
@@ -176,9 +141,8 @@ def periodicity_residual(sim: Simulator, x: np.ndarray, settings: StepSettings) 
     return poincare_map(sim, x, x, np.zeros(NU), settings) - x
 
 
-def periodic_gait(params: Params, x0: np.ndarray, tol: float = 1e-11, max_iter: int = 12,
-                  step: float = 1e-6, workers: int | None = None,
-                  extra=None) -> FixedPointResult:
+def periodic_gait(params, x0: np.ndarray, settings: StepSettings, tol: float = 1e-11,
+                  max_iter: int = 12, step: float = 1e-6, extra=None) -> FixedPointResult:
     """Newton (Gauss-Newton) solve of P(x; x, 0) = x, x on S, starting from x0.
 
     The family of periodic gaits near x0 has many dimensions: the joint shape q_a, dq_a of
@@ -188,40 +152,31 @@ def periodic_gait(params: Params, x0: np.ndarray, tol: float = 1e-11, max_iter: 
     quadratically to the periodic gait nearest x0 in that sense. ``extra(x)`` adds
     residuals of its own (e.g. a step length) to be zeroed with the periodicity.
     """
-    settings = strict_settings()
+    strict = settings.strict()
     sim = Simulator.from_params(params)
     x = np.asarray(x0, dtype=float).copy()
+    zero = np.zeros(NU)
 
     def geometry(xv: np.ndarray) -> np.ndarray:
         g = [sim.model.swing_foot(xv[:NQ])[2]]
         return np.concatenate([g, extra(xv)]) if extra is not None else np.asarray(g)
 
-    def residual(xv: np.ndarray) -> np.ndarray:
-        return np.concatenate([periodicity_residual(sim, xv, settings), geometry(xv)])
+    def residual(xv: np.ndarray, p_of_xv: np.ndarray) -> np.ndarray:
+        return np.concatenate([p_of_xv - xv, geometry(xv)])
 
-    r = residual(x)
+    def residuals(pts: list[np.ndarray]) -> list[np.ndarray]:
+        return [residual(p, px) for p, px in
+                zip(pts, maps(params, [(p, p, zero) for p in pts], strict))]
+
+    r = residual(x, poincare_map(sim, x, x, zero, strict))
     history = [float(np.linalg.norm(r))]
     for it in range(1, max_iter + 1):
         if history[-1] < tol:
             return FixedPointResult(x, float(np.linalg.norm(r[:NX])), it - 1, tuple(history))
-        tasks = []
-        for i in range(NX):
-            e = np.zeros(NX)
-            e[i] = step
-            tasks += [(x + e, x + e, np.zeros(NU), settings), (x - e, x - e, np.zeros(NU), settings)]
-        out = evaluate_many(params, tasks, workers)
-        cols = []
-        for i in range(NX):
-            e = np.zeros(NX)
-            e[i] = step
-            rp = np.concatenate([out[2 * i] - (x + e), geometry(x + e)])
-            rm = np.concatenate([out[2 * i + 1] - (x - e), geometry(x - e)])
-            cols.append((rp - rm) / (2 * step))
-        J = np.column_stack(cols)
+        J = finite_diff.jacobian(residuals, x, step)
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
         keep = s > 1e-6 * s[0]
-        dx = -(Vt[keep].T @ ((U[:, keep].T @ r) / s[keep]))
-        x = x + dx
-        r = residual(x)
+        x = x - Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
+        r = residual(x, poincare_map(sim, x, x, zero, strict))
         history.append(float(np.linalg.norm(r)))
     raise BipedError(f"periodic-gait Newton did not converge: residual history {history}")

@@ -1,5 +1,9 @@
 """``biped report LOG.mcap --out DIR``: a run's report, rebuilt from its MCAP log alone.
 
+The report covers the last run of the log (the messages of its ``run_id``) and judges each
+step by the physical constraints of ``constraints`` (with the limits of the parameter file),
+from the margins the simulator recorded in each ImpactEvent.
+
 Writes ``summary.json``, ``steps.md`` (the per-step table), ``phase_portraits.png``,
 ``torques.png`` and ``convergence.png``.
 """
@@ -10,33 +14,44 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import jsonable
+from . import constraints as C
 from .mcaplog import Log, read_log
+from .serialize import plain
 
 MODES = {0: "event", 1: "transition", 2: "nominal"}
 STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LOCKSTEP_TIMEOUT",
-          5: "STEP_LIMIT", 6: "PAUSED"}
+          5: "STEP_LIMIT", 6: "PAUSED", 7: "FAULT", 8: "FOREIGN_TRAFFIC"}
+CONSTRAINT_VIOLATED = 3
 
 
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _last_run(log: Log) -> list:
-    """Impact events of the last reset in the log (step 0 starts a run)."""
-    impacts = [m.msg for m in log.topic("/biped/impact")]
-    starts = [i for i, m in enumerate(impacts) if m.step_index == 0]
-    return impacts[starts[-1]:] if starts else impacts
+def last_run(log: Log) -> int | None:
+    """The run_id of the last reset in the log (its step-0 impact), or None."""
+    starts = [m.msg.run_id for m in log.topic("/biped/impact") if m.msg.step_index == 0]
+    return starts[-1] if starts else None
 
 
-def step_table(log: Log) -> list[dict]:
-    """One row per step: gait, mode, gain index, ||dx|| after it, peak torque, margins."""
-    impacts = _last_run(log)
-    t_start = _stamp(impacts[0]) if impacts else 0.0
-    commands = {}
-    for m in log.topic("/biped/step_command"):
-        if _stamp(m.msg) >= t_start:
-            commands[m.msg.step_index] = m.msg
+def run_messages(log: Log, topic: str, run: int | None) -> list:
+    """The decoded messages of ``topic`` that belong to run ``run``."""
+    return [m.msg for m in log.topic(topic) if run is None or m.msg.run_id == run]
+
+
+def impact_values(ev) -> dict[str, float]:
+    """The physical-constraint values of a step, as its ImpactEvent carries them."""
+    return {C.NORMAL_FORCE: ev.min_normal_force, C.FRICTION: ev.max_friction_ratio,
+            C.SWING_FOOT: ev.min_swing_height, C.THETA_DOT: ev.min_theta_dot,
+            C.LIFTOFF: ev.liftoff_velocity, C.TORQUE: ev.peak_torque}
+
+
+def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:
+    """One row per step of the last run: gait and mode (its StepCommand), gain index, ||dx||
+    after it, peak torque, margins, and the physical constraints it broke."""
+    run = last_run(log)
+    impacts = run_messages(log, "/biped/impact", run)
+    commands = {m.step_index: m for m in run_messages(log, "/biped/step_command", run)}
     rows = []
     for ev in impacts:
         k = ev.step_index
@@ -44,14 +59,14 @@ def step_table(log: Log) -> list[dict]:
             continue
         cmd, nxt = commands.get(k), commands.get(k + 1)
         rows.append({
-            "step": k, "gait": cmd.gait if cmd else ev.gait,
-            "mode": MODES.get(cmd.mode if cmd else ev.mode, "?"),
+            "step": k, "gait": cmd.gait if cmd else None,
+            "mode": MODES.get(cmd.mode, "?") if cmd else None,
             "gain_index": int(cmd.gain_index) if cmd else None,
             "error_norm": float(nxt.error_norm) if nxt else None,
             "error_gait": nxt.gait if nxt else None,
-            "peak_torque": float(ev.peak_torque), "min_normal_force": float(ev.min_normal_force),
-            "max_friction_ratio": float(ev.max_friction_ratio),
+            **C.keyed(impact_values(ev)),
             "step_length": float(ev.step_length), "step_duration": float(ev.step_duration),
+            "violations": [m.message(k) for m in C.violations(impact_values(ev), limits)],
             "time": _stamp(ev), "pre_impact_state": list(ev.pre_impact_state),
         })
     return rows
@@ -59,12 +74,14 @@ def step_table(log: Log) -> list[dict]:
 
 def format_table(rows: list[dict]) -> str:
     lines = ["| step | gait | mode | gain index | ‖δx‖ after the step (to gait) | "
-             "peak torque [N m] |", "|---:|---|---|---:|---:|---:|"]
+             "peak torque [N m] | physically valid |", "|---:|---|---|---:|---:|---:|---|"]
     for r in rows:
         err = (f"{r['error_norm']:.3e} ({r['error_gait']})" if r["error_norm"] is not None
                else "-")
+        ok = "yes" if not r["violations"] else "NO: " + "; ".join(
+            v.split(": ", 1)[1] for v in r["violations"])
         lines.append(f"| {r['step']} | {r['gait']} | {r['mode']} | {r['gain_index']} | {err} | "
-                     f"{r['peak_torque']:.3f} |")
+                     f"{r['peak_torque']:.3f} | {ok} |")
     return "\n".join(lines)
 
 
@@ -72,10 +89,11 @@ def _figures(log: Log, rows: list[dict], out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    impacts = _last_run(log)
+    run = last_run(log)
+    impacts = run_messages(log, "/biped/impact", run)
     t0 = _stamp(impacts[0]) if impacts else 0.0
-    states = [m.msg for m in log.topic("/biped/state") if _stamp(m.msg) >= t0]
-    torques = [m.msg for m in log.topic("/biped/torque_command") if _stamp(m.msg) >= t0]
+    states = run_messages(log, "/biped/state", run)
+    torques = run_messages(log, "/biped/torque_command", run)
     if states:
         X = np.array([list(s.q) + list(s.dq) for s in states])
         steps = np.array([s.step_index for s in states])
@@ -120,16 +138,23 @@ def _figures(log: Log, rows: list[dict], out: Path) -> None:
         plt.close(fig)
 
 
-def build_report(log_path: str | Path, out: str | Path, tol: float = 2e-6) -> dict:
+def build_report(log_path: str | Path, out: str | Path, params) -> dict:
+    """The report of a run from its log; ``params``: the parameter file of the run (its
+    convergence tolerance and physical limits)."""
+    tol = params.feedback.convergence_tol
+    limits = C.PhysicalLimits.from_params(params)
     log = read_log(log_path)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = step_table(log)
-    statuses = [m.msg for m in log.topic("/biped/status")]
+    rows = step_table(log, limits)
+    statuses = run_messages(log, "/biped/status", last_run(log))
     trans = [r["step"] for r in rows if r["mode"] == "transition"]
     first = trans[0] if trans else None
     conv = None
-    if first is not None:
+    violations = [v for r in rows for v in r["violations"]]
+    reported = [s.reason for s in statuses if s.status == CONSTRAINT_VIOLATED]
+    valid = not violations and not reported
+    if first is not None and valid:
         conv = next((r["step"] for r in rows if r["step"] >= first and r["error_norm"] is not None
                      and r["error_norm"] < tol), None)
     summary = {
@@ -141,11 +166,13 @@ def build_report(log_path: str | Path, out: str | Path, tol: float = 2e-6) -> di
         "max_friction_ratio": max((r["max_friction_ratio"] for r in rows), default=None),
         "final_status": STATUS.get(statuses[-1].status) if statuses else None,
         "final_reason": statuses[-1].reason if statuses else None,
-        "violations": [s.reason for s in statuses if s.status == 3],
+        "physically_valid": valid, "violations": violations,
+        "violations_reported": reported,
         "falls": [s.reason for s in statuses if s.status == 2],
+        "faults": [s.reason for s in statuses if s.status in (7, 8)],
         "steps_table": rows,
     }
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     (out / "steps.md").write_text(format_table(rows) + "\n")
     _figures(log, rows, out)
     return summary

@@ -13,11 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis
+from . import analysis, experiments
+from .errors import ConfigError
 from .library import GaitLibrary, TransitionParams
 from .model import NQ
-from .params import Params
 from .paths import PAPER_RESULTS_FILE, read_yaml
+from .serialize import plain
 from .supervisor import WalkResult
 from .transition import design_xi
 
@@ -90,7 +91,7 @@ def _fmt_eigs(pairs) -> str:
                      for re, im in pairs)
 
 
-def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dict:
+def reproduce(params, lib: GaitLibrary, out: Path, progress=None) -> dict:
     say = progress or (lambda m: None)
     out.mkdir(parents=True, exist_ok=True)
     paper = read_yaml(PAPER_RESULTS_FILE, "paper results")
@@ -105,15 +106,16 @@ def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dic
     say("Section 4: 0.03 rad/s on dq3..dq8, 30 steps per policy")
     runs, conv = {}, {}
     for pol in ("K1", "K2", "K3", "K4", "adaptive", "none"):
-        summ, res = analysis.perturbation_experiment(params, lib, "gait1", 0.03, pol, 30,
-                                                     record_dt=1e-3)
+        summ, res = experiments.perturbation_experiment(params, lib, "gait1", 0.03, pol, 30,
+                                                        record_dt=1e-3)
         runs[pol] = res
         conv[pol] = {"paper": paper["steps_to_converge"].get(pol), "ours":
                      summ["steps_to_converge"], "peak_torque_first5": summ["peak_torque_first5"],
                      "fell": summ["fell"], "gain_index_per_step":
-                     summ["gain_index_per_step"][:12]}
+                     summ["gain_index_per_step"][:12], **validity(summ)}
     result["steps_to_converge"] = conv
-    phase_portraits({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig3_phase_portraits.png",
+    phase_portraits({k: runs[k] for k in ("K1", "K4", "adaptive")},
+                    out / "fig3_phase_portraits.png",
                     "Fig. 3: gait 1 from 0.03 rad/s on dq3..dq8 (circle: initial state)")
     torque_plot({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig4_torques.png",
                 "Fig. 4: torques over the first five steps", steps=5)
@@ -123,15 +125,16 @@ def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dic
     truns = {}
     variants = {"transition controller": None, "direct switch": "direct", "naive switch": "naive"}
     for label, base in variants.items():
-        summ, res = analysis.transition_experiment(params, lib, "gait2", "gait1", baseline=base,
-                                                   record_dt=1e-3)
+        summ, res = experiments.transition_experiment(params, lib, "gait2", "gait1",
+                                                      baseline=base, record_dt=1e-3)
         trans[label] = summ
         truns[label] = res
     say("transition without the torque bound (eqs. 25-26 alone)")
     free = design_xi(params, lib.gait("gait2"), lib.gait("gait1"), torque_bound=np.inf)
     lib_free = replace(lib, transitions={**lib.transitions, ("gait2", "gait1"): TransitionParams(
         "gait2", "gait1", free.xi, free.summary())})
-    summ, res = analysis.transition_experiment(params, lib_free, "gait2", "gait1", record_dt=1e-3)
+    summ, res = experiments.transition_experiment(params, lib_free, "gait2", "gait1",
+                                                  record_dt=1e-3)
     trans["transition controller, no torque bound"] = summ
     truns["transition controller, no torque bound"] = res
     k0 = trans["transition controller"]["request_after_step"]
@@ -139,7 +142,7 @@ def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dic
         label: {"steps_to_converge": s["steps_to_converge"], "peak_torque": s["peak_torque"],
                 "peak_torque_per_joint": s["peak_torque_per_joint"], "fell": s["fell"],
                 "min_normal_force": s["min_normal_force"],
-                "max_friction_ratio": s["max_friction_ratio"]}
+                "max_friction_ratio": s["max_friction_ratio"], **validity(s)}
         for label, s in trans.items()}
     result["transition_xi"] = {"ours": lib.transitions[("gait2", "gait1")].xi.tolist(),
                                "ours_no_torque_bound": free.xi.tolist(),
@@ -152,9 +155,25 @@ def reproduce(params: Params, lib: GaitLibrary, out: Path, progress=None) -> dic
     torque_plot(truns, out / "fig6_transition_torques.png",
                 "Fig. 6: torques from the transition step on (gait 2 -> gait 1)", steps=6,
                 first=k0)
-    (out / "reproduction.json").write_text(json.dumps(analysis.jsonable(result), indent=2))
+    (out / "reproduction.json").write_text(json.dumps(plain(result), indent=2))
     (out / "reproduction.md").write_text(markdown(result))
     return result
+
+
+def validity(summary: dict) -> dict:
+    """The physical verdict of a walk summary, as the reproduction records it."""
+    first = summary["first_violation"]
+    return {"physically_valid": summary["physically_valid"],
+            "first_violation": summary["violations_per_step"][first["step"] - 1][0]
+            if first else None}
+
+
+def _verdicts(runs: dict) -> str:
+    """'a, b valid; c not (reason)' for a dict of run label -> recorded verdict."""
+    ok = [k for k, v in runs.items() if v["physically_valid"]]
+    bad = [f"{k} ({v['first_violation'] or 'fell: ' + str(v.get('fell'))})"
+           for k, v in runs.items() if not v["physically_valid"]]
+    return ", ".join(ok) + " valid" + (f"; not valid: {'; '.join(bad)}" if bad else "")
 
 
 def markdown(r: dict) -> str:
@@ -165,12 +184,15 @@ def markdown(r: dict) -> str:
                     f"{', '.join(f'{e:+.4f}' for e in v['paper'])} | {_fmt_eigs(v['ours'])} |")
     for n in ("K1", "K4", "adaptive", "K2", "K3", "none"):
         v = r["steps_to_converge"][n]
+        ours = v["ours"] if v["ours"] else "none in 30" + (" (fell)" if v["fell"] else "")
         rows.append(f"| steps to converge (2e-6), {n} | {v['paper'] if v['paper'] else '-'} | "
-                    f"{v['ours'] if v['ours'] else 'none in 30' + (' (fell)' if v['fell'] else '')} |")
+                    f"{ours} |")
+    rows.append(f"| section 4 experiment: physically valid walks | - | "
+                f"{_verdicts(r['steps_to_converge'])} |")
     t = r["transition"]
     tc = t["transition controller"]
-    rows.append(f"| steps to transit, gait 2 -> gait 1 (from the request) | {p['transition']['steps']}"
-                f" | {tc['steps_to_converge']} |")
+    rows.append(f"| steps to transit, gait 2 -> gait 1 (from the request) | "
+                f"{p['transition']['steps']} | {tc['steps_to_converge']} |")
     w = p["transition"]["peak_torque_with"]
     wo = p["transition"]["peak_torque_without"]
     for label in ("direct switch", "naive switch"):
@@ -189,8 +211,9 @@ def markdown(r: dict) -> str:
     xi = r["transition_xi"]
     def vec(v):
         return ", ".join(f"{a:+.4f}" for a in v)
-    rows.append(f"| xi, gait 2 -> gait 1 (shipped, with the torque envelope) | {vec(xi['paper'])} | "
-                f"{vec(xi['ours'])} |")
+    rows.append(f"| transitions: physically valid walks | - | {_verdicts(t)} |")
+    rows.append(f"| xi, gait 2 -> gait 1 (shipped, with the torque envelope) | "
+                f"{vec(xi['paper'])} | {vec(xi['ours'])} |")
     rows.append(f"| xi, gait 2 -> gait 1, no torque bound (the paper's problem) | "
                 f"{vec(xi['paper'])} | {vec(xi['ours_no_torque_bound'])} |")
     return "\n".join(rows) + "\n"
@@ -198,9 +221,12 @@ def markdown(r: dict) -> str:
 
 def replace_block(path: Path, name: str, text: str) -> None:
     """Replace what lies between ``<!-- name:begin -->`` and ``<!-- name:end -->``."""
-    doc = path.read_text()
+    try:
+        doc = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {path}: {exc}") from None
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = doc.find(begin), doc.find(end)
     if i < 0 or j < i:
-        raise ValueError(f"{path} has no {begin} ... {end} block")
+        raise ConfigError(f"{path} has no {begin} ... {end} block to write the table into")
     path.write_text(doc[:i + len(begin)] + "\n" + text.strip() + "\n" + doc[j:])

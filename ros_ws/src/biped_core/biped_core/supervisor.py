@@ -25,15 +25,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import constraints as C
 from .control import Output, event_output, nominal_output, transition_output
-from .errors import BipedError, InputError
-from .gains import GainScheduler, check_policy
-from .hybrid import Simulator, StepRecord, StepSettings
+from .errors import BipedError
+from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NU, NX, as_state
-
-MODES = ("event", "transition", "nominal")
-BASELINES = ("direct", "naive")
+from .modes import Baseline, Phase, StepMode
+from .records import StepRecord
+from .scheduler import NO_FEEDBACK, GainScheduler, check_policy
+from .settings import StepSettings
 
 
 @dataclass(frozen=True)
@@ -42,22 +43,21 @@ class StepPlan:
 
     step: int
     gait: str                       # the gait whose x* the step aims at
-    mode: str                       # "event", "transition" or "nominal"
+    mode: StepMode
     gain_index: int                 # n_k (0: no feedback)
     amplitude: np.ndarray           # beta_k (event) or xi (transition), 6 values [rad]
     x_desired: np.ndarray           # desired final state x^- (16)
-    x_reference: np.ndarray | None  # initial state of h (transition/nominal); None: actual x^+
-    error_norm: float               # ||x_{k-1} - x*|| of the gait aimed at
+    h_start: np.ndarray | None      # the state h starts from (transition, nominal: a gait's
+                                    # x^+); None: the step's actual x^+ (event, eq. 12)
+    error_norm: float               # ||x_{k-1} - x_ref|| of the gait aimed at
 
     def output(self, x_plus: np.ndarray) -> Output:
         """The virtual-constraint output for this step, given the step's actual x^+."""
-        if self.mode == "event":
+        if self.mode == StepMode.EVENT:
             return event_output(x_plus, self.x_desired, self.amplitude)
-        if self.mode == "transition":
-            return transition_output(self.x_reference, self.x_desired, self.amplitude)
-        if self.mode == "nominal":
-            return nominal_output(self.x_reference, self.x_desired)
-        raise InputError(f"unknown step mode {self.mode!r}")
+        if self.mode == StepMode.TRANSITION:
+            return transition_output(self.h_start, self.x_desired, self.amplitude)
+        return nominal_output(self.h_start, self.x_desired)
 
 
 @dataclass
@@ -70,36 +70,48 @@ class TransitionRequest:
 
 
 class GaitSupervisor:
-    """Gait, gain policy and transition state machine of one walk."""
+    """Gait, gain policy and transition state machine of one walk.
 
-    def __init__(self, library: GaitLibrary, gait: str, policy: str = "adaptive",
-                 epsilon: float = 5e-2, convergence_tol: float = 2e-6,
-                 hop_tolerance: float | None = None, fixed_points: dict | None = None):
+    ``references`` maps each gait to the state its walk converges to, the reference of dx
+    in eq. (15): x* in continuous time; the sampled loop has nearby fixed points of its
+    own (``GaitLibrary.references``). The desired final state of the outputs is always the
+    gait's x*."""
+
+    def __init__(self, library: GaitLibrary, gait: str, policy: str, epsilon: float,
+                 convergence_tol: float, references: dict[str, np.ndarray] | None = None,
+                 hop_tolerance: float | None = None):
         self.library = library
         self.gait = library.gait(gait).name
         self.policy = policy
         self.epsilon = epsilon
         self.convergence_tol = convergence_tol
         self.hop_tolerance = convergence_tol if hop_tolerance is None else hop_tolerance
-        # The state each gait's walk converges to, the reference of dx in eq. (15): x* in
-        # continuous time; the sampled loop has its own nearby fixed points (the library's
-        # x_star_sampled). The desired final state of the outputs is always the gait's x*.
-        self.fixed_points = dict(fixed_points or {})
+        self.references = dict(references or {})
         self.scheduler = self._scheduler(self.gait, policy)
         self.hops: deque[str] = deque()
         self.target: str | None = None
-        self.baseline: str | None = None
-        self.phase = "walking"          # walking | waiting | converging
+        self.baseline: Baseline | None = None
+        self.phase = Phase.WALKING
         self.next_step = 1
         self.first_transition_step = -1
         self.last_error = float("nan")
         self.converged = False
-        self.history: list[StepPlan] = []
+
+    @classmethod
+    def from_params(cls, params, library: GaitLibrary, gait: str, policy: str,
+                    references: dict[str, np.ndarray] | None = None,
+                    hop_tolerance: float | None = None) -> "GaitSupervisor":
+        """A supervisor with Algorithm 1's epsilon and the convergence tolerance of the
+        parameter file."""
+        fb = params.feedback
+        return cls(library, gait, policy, fb.algorithm_epsilon, fb.convergence_tol,
+                   references, hop_tolerance)
 
     # ---- helpers ----------------------------------------------------------------------
-    def x_star(self, gait: str) -> np.ndarray:
-        """The reference of dx = x - x* for ``gait`` in this walk's simulation mode."""
-        return self.fixed_points.get(gait, self.library.gait(gait).x_star)
+    def reference(self, gait: str) -> np.ndarray:
+        """The reference of dx = x - x_ref for ``gait`` in this walk's simulation mode."""
+        ref = self.references.get(gait)
+        return self.library.gait(gait).x_star if ref is None else ref
 
     def x_desired(self, gait: str) -> np.ndarray:
         """The gait's desired final state x^-, the end of its virtual constraints."""
@@ -107,8 +119,9 @@ class GaitSupervisor:
 
     def _scheduler(self, gait: str, policy: str) -> GainScheduler:
         g = self.library.gait(gait)
-        if policy != "none" and not g.gains:
-            raise BipedError(f"gait {gait!r} has no gains in the library; run `biped library build`")
+        if policy != NO_FEEDBACK and not g.gains:
+            raise BipedError(f"gait {gait!r} has no gains in the library; run "
+                             f"`biped library build`")
         check_policy(policy, list(g.gains))
         return GainScheduler(g.gains, policy, self.epsilon)
 
@@ -118,7 +131,8 @@ class GaitSupervisor:
         self.policy = policy
 
     def plan_path(self, target: str) -> list[str]:
-        """Fewest one-step transitions from the current gait to ``target`` (breadth first)."""
+        """Fewest feasible one-step transitions from the current gait to ``target`` (breadth
+        first); an infeasible transition of the library is never part of a plan."""
         self.library.gait(target)
         prev: dict[str, str | None] = {self.gait: None}
         queue = deque([self.gait])
@@ -126,8 +140,8 @@ class GaitSupervisor:
             g = queue.popleft()
             if g == target:
                 break
-            for (src, dst) in self.library.transitions:
-                if src == g and dst not in prev:
+            for (src, dst), tr in self.library.transitions.items():
+                if src == g and dst not in prev and tr.feasible:
                     prev[dst] = g
                     queue.append(dst)
         if target not in prev:
@@ -139,86 +153,98 @@ class GaitSupervisor:
 
     # ---- requests -----------------------------------------------------------------------
     def request_transition(self, target: str, use_transition_controller: bool = True,
-                           baseline: str = "direct") -> TransitionRequest:
+                           baseline: str = Baseline.DIRECT) -> TransitionRequest:
         """Accept or reject a transition request; an accepted one starts at the next step
         at which the walk has converged to the current gait. Rejections change nothing."""
         if target not in self.library.gaits:
             return TransitionRequest(False, f"unknown gait {target!r}; the library holds "
                                             f"{', '.join(self.library.names())}")
-        if self.phase != "walking":
+        if self.phase != Phase.WALKING:
             return TransitionRequest(False, f"a transition to {self.target!r} is already under "
                                             f"way (phase {self.phase})")
         if target == self.gait:
             return TransitionRequest(False, f"already walking {target!r}")
         if not use_transition_controller:
-            if baseline not in BASELINES:
+            if baseline not in list(Baseline):
                 return TransitionRequest(False, f"unknown baseline {baseline!r}; expected "
-                                                f"one of {BASELINES}")
+                                                f"one of {', '.join(Baseline)}")
             path = [self.gait, target]
         else:
             path = self.plan_path(target)
             if not path:
-                return TransitionRequest(False, f"no chain of designed transitions leads from "
-                                                f"{self.gait!r} to {target!r}")
+                return TransitionRequest(False, self.why_no_path(target))
         self.hops = deque(path[1:])
         self.target = target
-        self.baseline = None if use_transition_controller else baseline
-        self.phase = "waiting"
+        self.baseline = None if use_transition_controller else Baseline(baseline)
+        self.phase = Phase.WAITING
         xi = [self.library.transitions[(a, b)].xi for a, b in zip(path, path[1:])] \
             if use_transition_controller else []
         return TransitionRequest(True, "accepted", path, self.next_step, xi)
+
+    def why_no_path(self, target: str) -> str:
+        """Why no plan leads to ``target``: no transition at all, or only infeasible ones."""
+        bad = [f"{a}->{b}" for (a, b), tr in self.library.transitions.items() if not tr.feasible]
+        text = f"no chain of feasible one-step transitions leads from {self.gait!r} to {target!r}"
+        if bad:
+            text += f" (the library marks {', '.join(bad)} infeasible)"
+        return text + "; design the missing ones with `biped transition design --save`"
 
     # ---- planning -------------------------------------------------------------------------
     def plan_step(self, x_prev) -> StepPlan:
         """The plan of step ``next_step`` from the pre-impact state that ended the last step."""
         x_prev = as_state(x_prev, "pre-impact state")
         k = self.next_step
-        dx = x_prev - self.x_star(self.gait)
+        dx = x_prev - self.reference(self.gait)
         err = float(np.linalg.norm(dx))
         self.last_error = err
         self.converged = err < self.convergence_tol
         if self.hops and err < self.hop_tolerance:
             plan = self._hop_plan(k, x_prev)
         else:
-            if self.phase == "converging" and not self.hops and self.converged:
-                self.phase, self.target, self.baseline = "walking", None, None
+            if self.phase == Phase.CONVERGING and not self.hops and self.converged:
+                self.phase, self.target, self.baseline = Phase.WALKING, None, None
             beta, n = self.scheduler.beta(dx)
-            plan = StepPlan(k, self.gait, "event", n, beta, self.x_desired(self.gait), None, err)
-        self.history.append(plan)
+            plan = StepPlan(k, self.gait, StepMode.EVENT, n, beta, self.x_desired(self.gait),
+                            None, err)
         self.next_step = k + 1
         return plan
 
     def _hop_plan(self, k: int, x_prev: np.ndarray) -> StepPlan:
         """One transition step (or baseline switch) from the current gait to the next hop."""
         source, dest = self.gait, self.hops.popleft()
-        if self.phase == "waiting":
+        if self.phase == Phase.WAITING:
             self.first_transition_step = k
-        x_dest = self.x_star(dest)
+        x_dest = self.reference(dest)
         err_dest = float(np.linalg.norm(x_prev - x_dest))
         x_goal = self.x_desired(dest)
         self.scheduler = self._scheduler(dest, self.policy)     # Algorithm 1 restarts at n = 1
         if self.baseline is None:
             xi = self.library.transitions[(source, dest)].xi
-            plan = StepPlan(k, dest, "transition", 0, xi.copy(), x_goal,
+            plan = StepPlan(k, dest, StepMode.TRANSITION, 0, xi.copy(), x_goal,
                             self.library.gait(source).x_plus, err_dest)
-        elif self.baseline == "direct":
+        elif self.baseline == Baseline.DIRECT:
             beta, n = self.scheduler.beta(x_prev - x_dest)
-            plan = StepPlan(k, dest, "event", n, beta, x_goal, None, err_dest)
+            plan = StepPlan(k, dest, StepMode.EVENT, n, beta, x_goal, None, err_dest)
         else:
-            plan = StepPlan(k, dest, "nominal", 0, np.zeros(NU), x_goal,
+            plan = StepPlan(k, dest, StepMode.NOMINAL, 0, np.zeros(NU), x_goal,
                             self.library.gait(dest).x_plus, err_dest)
         self.gait = dest
-        self.phase = "converging"
+        self.phase = Phase.CONVERGING
         return plan
 
     def status(self) -> dict:
         return {"gait": self.gait, "target": self.target or self.gait, "phase": self.phase,
-                "gain_index": self.scheduler.index if self.policy != "none" else 0,
+                "gain_index": self.scheduler.index if self.policy != NO_FEEDBACK else 0,
                 "error_norm": self.last_error, "converged": self.converged,
                 "policy": self.policy, "hops": list(self.hops)}
 
 
 # ---- walking ----------------------------------------------------------------------------------
+def first_below(values, tol: float, start: int = 1) -> int | None:
+    """The index (counted from ``start``) of the first value below ``tol``, or None."""
+    return next((k for k, v in enumerate(values, start) if v < tol), None)
+
+
 @dataclass
 class WalkResult:
     steps: list[StepRecord]
@@ -226,21 +252,29 @@ class WalkResult:
     x0: np.ndarray
     fell: str | None
 
-    def errors(self, x_star_of) -> list[float]:
-        return [float(np.linalg.norm(s.x_minus - x_star_of(p.gait)))
+    def errors(self, reference_of) -> list[float]:
+        """||x_k - x_ref|| after each step, to the reference of the gait it aimed at."""
+        return [float(np.linalg.norm(s.x_minus - reference_of(p.gait)))
                 for s, p in zip(self.steps, self.plans)]
+
+    def verdict(self, limits: C.PhysicalLimits) -> C.Verdict:
+        """Which steps broke which physical constraint."""
+        return C.Verdict([rec.violations(limits) for rec in self.steps])
 
 
 def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
          settings: StepSettings, requests: dict[int, tuple] | None = None,
-         stop_when_converged: bool = False) -> WalkResult:
+         stop_when_converged: bool = False,
+         stop_on_violation: C.PhysicalLimits | None = None) -> WalkResult:
     """Walk up to ``steps`` steps from the pre-impact state x0 (step 1 starts at Delta(x0)).
 
     ``requests`` maps a step index k to ``request_transition`` arguments, made after step k
-    ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends it.
+    ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends
+    it. With ``stop_on_violation`` (the limits to judge by), the walk ends with the first
+    step that breaks a physical constraint.
     """
     x = as_state(x0_minus, "initial state", NX)
-    x_plus = sim.model.delta(x)
+    x_plus = sim.model.impact_map(x)
     records: list[StepRecord] = []
     plans: list[StepPlan] = []
     fell = None
@@ -254,12 +288,13 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
             if rec.fall:
                 fell = f"step {k}: {rec.fall}"
                 break
-            x = rec.x_minus
-            rec.impact = sim.model.impact(x)
-            x_plus = rec.impact.x_plus
+            x, x_plus = rec.x_minus, rec.impact.x_plus
+            if stop_on_violation is not None and rec.violations(stop_on_violation):
+                break
         if k in requests:
             supervisor.request_transition(*requests[k])
-        if stop_when_converged and k > 0 and supervisor.phase == "walking" and \
-                np.linalg.norm(x - supervisor.x_star(supervisor.gait)) < supervisor.convergence_tol:
+        if stop_when_converged and k > 0 and supervisor.phase == Phase.WALKING and \
+                np.linalg.norm(x - supervisor.reference(supervisor.gait)) < \
+                supervisor.convergence_tol:
             break
     return WalkResult(records, plans, as_state(x0_minus, "initial state", NX), fell)

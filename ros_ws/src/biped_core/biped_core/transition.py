@@ -1,6 +1,6 @@
 """The transition controller of section 3.3: one step from gait 2 to a neighbourhood of
 gait 1 under y_T = q_a - (h_T(theta) + h_m(theta, xi)) (eqs. 22-24), with xi from the
-optimization of eqs. (25)-(26) under physical constraints.
+optimization of eqs. (25)-(26) under the physical constraints (``constraints``).
 """
 from __future__ import annotations
 
@@ -10,20 +10,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import NonlinearConstraint, minimize
 
+from . import constraints as C
 from .control import transition_output
-from .hybrid import Simulator, StepRecord, StepSettings
+from .gait import nominal_step, zero_dynamics_values
+from .hybrid import Simulator
 from .library import Gait
-from .model import NQ, NU, theta, theta_dot
-from .params import Params
-
-
-def zero_dynamics_values(x: np.ndarray) -> np.ndarray:
-    """[q2, theta_dot, dq2]: the quantities of the final-state constraint (26).
-
-    Eq. (26) prints theta(t_f) in the middle slot; theta(t_f) = (theta_f)_1 by the
-    definition of t_f, so the constraint would be void there. We read it as theta_dot.
-    """
-    return np.array([x[1], theta_dot(x[NQ:]), x[NQ + 1]])
+from .model import NQ, NU, theta
+from .records import StepRecord
+from .settings import StepSettings
 
 
 def _concat(a: StepRecord, b: StepRecord) -> StepRecord:
@@ -39,10 +33,9 @@ def _concat(a: StepRecord, b: StepRecord) -> StepRecord:
 class TransitionStep:
     """The transition step and the state at theta = (theta_f)_1 (the t_f of eq. 26)."""
 
-    step: StepRecord            # x^+ to the impact
+    step: StepRecord            # x^+ to the impact (its ``impact`` ends it)
     x_tf: np.ndarray            # state at t_f
     final_state_error: float    # left-hand side of (26)
-    liftoff_velocity: float     # after the impact that ends the step [m/s]
 
 
 def transition_step(sim: Simulator, source: Gait, target: Gait, xi: np.ndarray,
@@ -62,8 +55,7 @@ def transition_step(sim: Simulator, source: Gait, target: Gait, xi: np.ndarray,
         x_tf = first.x_minus
         step = _concat(first, sim.simulate_step(x_tf, out, settings))
     err = float(np.linalg.norm(zero_dynamics_values(x_tf) - zero_dynamics_values(target.x_star)))
-    lift = sim.model.impact(step.x_minus).liftoff_velocity if step.impacted else float("nan")
-    return TransitionStep(step, x_tf, err, lift)
+    return TransitionStep(step, x_tf, err)
 
 
 @dataclass
@@ -71,75 +63,81 @@ class TransitionDesign:
     xi: np.ndarray
     cost: float
     final_state_error: float
-    min_normal_force: float
-    max_friction_ratio: float
-    min_swing_height: float
-    min_theta_dot: float
-    liftoff_velocity: float
+    delta: float                        # the delta of eq. (26)
+    margins: dict[str, C.Margin]        # the physical constraints of the transition step
     feasible: bool
     optimizer: str
     evaluations: int
     seconds: float
-    peak_torque: float = float("nan")
-    torque_bound: float = float("inf")
+    torque_bound: float = float("inf")  # the torque envelope the design kept (inf: u_max only)
+
+    @property
+    def peak_torque(self) -> float:
+        return self.margins[C.TORQUE].value if C.TORQUE in self.margins else float("nan")
+
+    def why_infeasible(self) -> list[str]:
+        """What the design misses, one line each (empty when feasible)."""
+        out = [] if self.final_state_error < self.delta else [
+            f"final-state error (26) {self.final_state_error:.3g} >= delta = {self.delta:g}"]
+        if not self.margins:
+            out.append("the transition step does not reach the ground")
+        out += [m.message() for m in self.margins.values() if not m.met]
+        return out
 
     def summary(self) -> dict:
         return {"cost": self.cost, "final_state_error": self.final_state_error,
-                "min_normal_force": self.min_normal_force,
-                "max_friction_ratio": self.max_friction_ratio,
-                "min_swing_height": self.min_swing_height,
-                "min_theta_dot": self.min_theta_dot, "liftoff_velocity": self.liftoff_velocity,
+                "delta": self.delta,
+                **C.keyed({k: m.value for k, m in self.margins.items()}),
                 "peak_torque": self.peak_torque, "torque_bound": self.torque_bound,
-                "feasible": self.feasible, "optimizer": self.optimizer,
-                "evaluations": self.evaluations, "seconds": self.seconds}
+                "feasible": self.feasible, "why_infeasible": self.why_infeasible(),
+                "optimizer": self.optimizer, "evaluations": self.evaluations,
+                "seconds": self.seconds}
 
 
 # The optimizer meets (26) with 0.1 % to spare, so the strict inequality holds after the
 # rounding of the final re-simulation (the constraint is active at the optimum).
 DESIGN_MARGIN = 0.999
 DESIGN_TOL = 1e-10
+N_MARGINS = 2 + len(C.CONSTRAINTS)      # (26), an impact at all, the physical constraints
 
 
-def transition_margins(ts: TransitionStep, mu: float, delta: float,
-                       torque_bound: float | None = None, margin: float = 1.0) -> np.ndarray:
-    """Constraint values, each >= 0 when met: (26) (with ``delta`` scaled by ``margin``),
-    normal force, friction cone, swing foot above ground, theta_dot > 0, lift-off, an
-    impact at all, and the torque bound if given."""
-    st = ts.step
-    if not st.impacted:
-        return -np.ones(7 + (torque_bound is not None))
-    extra = [] if torque_bound is None else [torque_bound - st.peak_torque]
-    return np.array([
-        margin * delta - ts.final_state_error,
-        st.min_normal_force,
-        mu - st.max_friction_ratio,
-        st.min_interior_swing_height,
-        st.min_theta_dot,
-        ts.liftoff_velocity,
-        1.0,
-        *extra,
-    ])
+def step_limits(params, torque_bound: float) -> C.PhysicalLimits:
+    """The physical limits of a transition step: mu, and the torque envelope within u_max."""
+    lim = C.PhysicalLimits.from_params(params)
+    return replace(lim, torque=min(lim.torque, torque_bound))
 
 
-def torque_envelope(params: Params, sim: Simulator, *gaits: Gait) -> float:
+def transition_margins(ts: TransitionStep, limits: C.PhysicalLimits, delta: float,
+                       margin: float = 1.0, torque: bool = True) -> np.ndarray:
+    """Constraint values, each > 0 when met: (26) (with ``delta`` scaled by ``margin``), the
+    slack of each physical constraint of the step but the torque, an impact at all, and
+    the torque's slack (left out with ``torque=False``: a design phase that minimizes it)."""
+    n = N_MARGINS - (not torque)
+    if not ts.step.impacted:
+        return -np.ones(n)
+    slack = {m.constraint: m.slack() for m in C.margins(ts.step.values, limits)}
+    peak = slack.pop(C.TORQUE)
+    return np.array([margin * delta - ts.final_state_error, *slack.values(), 1.0,
+                     *([peak] if torque else [])])
+
+
+def torque_envelope(params, sim: Simulator, *gaits: Gait) -> float:
     """The torque bound of a transition: ``transition.torque_envelope`` times the largest
     nominal peak |u| of the gaits it connects, so that the actuators never see much more
     during a transition than during steady walking on either gait."""
-    from .gait_design import nominal_step
-    peaks = [nominal_step(sim, g.x_star, StepSettings(t_max=3 * g.step_duration)).step.peak_torque
-             for g in gaits]
+    peaks = [nominal_step(sim, g.x_star, StepSettings.from_params(params, g.step_duration)
+                          ).step.peak_torque for g in gaits]
     return params.transition_torque_envelope * max(peaks)
 
 
-def design_xi(params: Params, source: Gait, target: Gait, mu: float | None = None,
-              delta: float | None = None, rtol: float = DESIGN_TOL,
+def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
               maxiter: int = 300, torque_bound: float | None = None) -> TransitionDesign:
     """Minimize xi'xi (eq. 25) subject to (26) and the physical constraints.
 
-    Physical constraints along the transition step: normal force > 0, friction ratio
-    <= mu, swing foot above the ground until the impact, theta_dot > 0, lift-off after the
-    impact, and |u_i(t)| <= ``torque_bound`` (default: ``torque_envelope``; pass inf for
-    the paper's problem without a torque bound).
+    Physical constraints along the transition step (``constraints``): normal force > 0,
+    friction ratio <= mu, swing foot above the ground, lift-off after the impact,
+    theta_dot > 0, and |u_i(t)| <= the torque bound (default: ``torque_envelope``; pass
+    inf for the paper's problem, which keeps only the actuators' u_max).
 
     Optimizer: scipy's COBYQA, a derivative-free, model-based trust-region method for
     nonlinear constraints (Ragonneau & Zhang). Like the paper's pattern search it needs no
@@ -149,32 +147,30 @@ def design_xi(params: Params, source: Gait, target: Gait, mu: float | None = Non
     peak torque under the other constraints, which finds a point inside the torque bound
     if there is one; (2) from there, minimize xi'xi under all the constraints.
     """
-    mu = params.limits.mu if mu is None else mu
-    delta = params.transition_delta if delta is None else delta
+    delta = params.transition_delta
     sim = Simulator.from_params(params)
     t_start = time.perf_counter()
     if torque_bound is None:
         torque_bound = torque_envelope(params, sim, source, target)
-    bounded = np.isfinite(torque_bound)
-    settings = StepSettings(rtol=rtol, atol=rtol, t_max=params.limits.step_time_factor
-                            * source.step_duration, hip_height_min=params.limits.hip_height_min,
-                            record_dt=2e-3)
-    n_margins = 7 + bounded
-    cache: dict[bytes, tuple[float, np.ndarray]] = {}
+    bounded = bool(np.isfinite(torque_bound))
+    limits = step_limits(params, torque_bound)
+    settings = StepSettings.from_params(params, source.step_duration, rtol=rtol, atol=rtol,
+                                        record_dt=2e-3)
+    cache: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
     count = [0]
 
-    def evaluate(xi: np.ndarray) -> tuple[float, np.ndarray]:
+    def evaluate(xi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """(peak torque, every margin, every margin but the torque's)."""
         key = np.asarray(xi, dtype=float).tobytes()
         if key not in cache:
             count[0] += 1
             try:
                 ts = transition_step(sim, source, target, np.asarray(xi, float), settings)
                 cache[key] = (ts.step.peak_torque if ts.step.impacted else np.inf,
-                              transition_margins(ts, mu, delta,
-                                                 torque_bound if bounded else None,
-                                                 DESIGN_MARGIN))
+                              transition_margins(ts, limits, delta, DESIGN_MARGIN),
+                              transition_margins(ts, limits, delta, DESIGN_MARGIN, torque=False))
             except (RuntimeError, np.linalg.LinAlgError):
-                cache[key] = (np.inf, -np.ones(n_margins))
+                cache[key] = (np.inf, -np.ones(N_MARGINS), -np.ones(N_MARGINS - 1))
         return cache[key]
 
     options = {"maxfev": maxiter, "initial_tr_radius": 0.05, "final_tr_radius": 1e-5}
@@ -182,7 +178,7 @@ def design_xi(params: Params, source: Gait, target: Gait, mu: float | None = Non
     phases = 1
     if bounded:
         # Phase 1: least peak torque under (26) and the other physical constraints.
-        others = NonlinearConstraint(lambda xi: evaluate(xi)[1][:-1], 0.0, np.inf)
+        others = NonlinearConstraint(lambda xi: evaluate(xi)[2], 0.0, np.inf)
         res1 = minimize(lambda xi: min(evaluate(xi)[0], 1e3), xi0, method="COBYQA",
                         constraints=[others], options=options)
         xi0 = np.asarray(res1.x, dtype=float)
@@ -195,14 +191,10 @@ def design_xi(params: Params, source: Gait, target: Gait, mu: float | None = Non
         xi = xi0                    # phase 2 ended outside: keep the feasible phase-1 point
     seconds = time.perf_counter() - t_start
     final = transition_step(sim, source, target, xi, replace(settings, record_dt=1e-3))
-    m = transition_margins(final, mu, delta, torque_bound if bounded else None)
-    st = final.step
+    m = transition_margins(final, limits, delta)
     return TransitionDesign(
-        xi=xi, cost=float(xi @ xi), final_state_error=final.final_state_error,
-        min_normal_force=st.min_normal_force, max_friction_ratio=st.max_friction_ratio,
-        min_swing_height=st.min_interior_swing_height,
-        min_theta_dot=st.min_theta_dot,
-        liftoff_velocity=final.liftoff_velocity, feasible=bool(np.all(m > 0)),
+        xi=xi, cost=float(xi @ xi), final_state_error=final.final_state_error, delta=delta,
+        margins=final.step.margins(limits) if final.step.impacted else {},
+        feasible=bool(np.all(m > 0)),
         optimizer=f"scipy.optimize.minimize(method='COBYQA'), {phases} phase(s)",
-        evaluations=count[0], seconds=seconds, peak_torque=st.peak_torque,
-        torque_bound=float(torque_bound))
+        evaluations=count[0], seconds=seconds, torque_bound=float(torque_bound))

@@ -4,6 +4,7 @@ uint8 PHASE_WAITING = 1      # a transition is accepted, waiting for convergence
 uint8 PHASE_CONVERGING = 2   # transition step walked, converging to the next gait
 
 std_msgs/Header header
+uint32 run_id                # the run it describes
 uint32 step_index            # the next step to be walked
 string current_gait
 string target_gait

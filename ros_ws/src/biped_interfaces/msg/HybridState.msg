@@ -1,10 +1,11 @@
 # The plant's state at one lockstep tick (simulator -> controller, gait manager).
-# q and dq are in the model convention of MODEL.md (stance foot at the origin, swing hip
-# at +W); when the left leg is the stance leg the world y axis is mirrored (eq. 6).
+# q and dq are in the model convention of docs/model.md (stance foot at the origin, swing
+# hip at +W); when the left leg is the stance leg the world y axis is mirrored (eq. 6).
 uint8 STANCE_RIGHT = 0
 uint8 STANCE_LEFT = 1
 
 std_msgs/Header header   # stamp: simulation time of the tick
+uint32 run_id            # the run (set at each reset)
 uint32 step_index        # the step being walked (1 = the first step after a reset)
 uint8 stance_leg         # STANCE_RIGHT or STANCE_LEFT
 bool step_start          # true on the first tick of a step (the state is x+)

@@ -10,6 +10,10 @@ published:
     reference: "Yuan, Ge & Gan, section 4: (x^-)_2 = [(q^-)_2, (dq^-)_2]"
     step_length: 0.15      # [m], as printed
     x_minus: [-0.3067, -0.0258, 0.3644, -0.2819, 0.048, 0.0161, -0.4937, 0.2323, -1.2132, -0.4565, 0.0923, 1.097, 0.1255, 0.3955, 2.0201, -3.0]
+# A step duration [s] near the published gaits' (the paper prints none): it times the first
+# Newton iterations from the printed states (a step with no impact within
+# limits.step_time_factor times this is a fall).
+nominal_step_time: 0.35
 # One-step transitions: every ordered pair of gaits adjacent in step length.
 transitions: neighbours
 # Designed gaits (eq. 10), in build order: each starts from the first gait named in

@@ -1,0 +1,91 @@
+"""The events that end a step of the hybrid model (7), located on the solver's dense output.
+
+The step ends at the switching surface S = {z_sw = 0, x_sw > 0, foot moving down}. The
+crossing while the foot leaves the ground behind the stance foot (x_sw < 0) is masked by
+the event function z_sw + max(0, -x_sw), continuous and equal to z_sw in front. The event
+is located on the solver's dense output with Brent's method to |z_sw| < 1e-12 m.
+
+A fall ends the step too: theta_dot <= 0 or a stance-hip height below the limit
+(``StepSettings.hip_height_min``).
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .model import NQ, BipedModel, theta, theta_dot
+from .records import IMPACT, THETA_STOP
+from .settings import EVENT_XTOL, StepSettings
+
+
+class Event:
+    """A terminal event g(x) = 0 crossed downwards (g from > 0 to <= 0)."""
+
+    def __init__(self, name: str, g: Callable[[np.ndarray], float]):
+        self.name, self.g = name, g
+
+
+def step_events(model: BipedModel, settings: StepSettings) -> list[Event]:
+    """Impact (unless ``settings.impact`` is off), the two falls, and ``theta_stop``."""
+    def ground(x: np.ndarray) -> float:
+        p = model.swing_foot(x[:NQ])
+        return float(p[2] + max(0.0, -p[0]))
+
+    events = [Event("theta_dot <= 0 (the robot stalls or walks backwards)",
+                    lambda x: theta_dot(x[NQ:])),
+              Event(f"stance hip below {settings.hip_height_min:.3f} m",
+                    lambda x: model.hip_height(x[:NQ]) - settings.hip_height_min)]
+    if settings.impact:
+        events.insert(0, Event(IMPACT, ground))
+    if settings.theta_stop is not None:
+        events.append(Event(THETA_STOP, lambda x: settings.theta_stop - theta(x[:NQ])))
+    return events
+
+
+class EventCache:
+    """The events of each distinct setting, built once per model."""
+
+    def __init__(self, model: BipedModel):
+        self.model = model
+        self._cache: dict = {}
+
+    def __call__(self, settings: StepSettings) -> list[Event]:
+        key = (settings.hip_height_min, settings.theta_stop, settings.impact)
+        if key not in self._cache:
+            self._cache[key] = step_events(self.model, settings)
+        return self._cache[key]
+
+
+def advance(solver, events: Sequence[Event], g_prev: list[float],
+            on_step: Callable[[float, np.ndarray], None] | None, max_steps: int = 10 ** 9):
+    """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
+    n = 0
+    while solver.status == "running":
+        t_old = solver.t
+        n += 1
+        if n > max_steps:
+            raise RuntimeError(f"no progress: {max_steps} solver steps by t = {t_old:.6f} s")
+        solver.step()
+        if solver.status == "failed":
+            raise RuntimeError(f"step size collapsed at t = {t_old:.6f} s")
+        hits = []
+        for i, ev in enumerate(events):
+            g_new = ev.g(solver.y)
+            if g_prev[i] > 0.0 >= g_new:
+                hits.append(i)
+            g_prev[i] = g_new
+        if hits:
+            dense = solver.dense_output()
+            best = None
+            for i in hits:
+                ev = events[i]
+                te = brentq(lambda s: ev.g(dense(s)), t_old, solver.t, xtol=EVENT_XTOL,
+                            rtol=4 * np.finfo(float).eps)
+                if best is None or te < best[1]:
+                    best = (ev, te)
+            return best[0], best[1], dense(best[1])
+        if on_step is not None:
+            on_step(solver.t, solver.y)
+    return None

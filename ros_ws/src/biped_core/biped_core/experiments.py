@@ -1,0 +1,155 @@
+"""The walking experiments of section 4: a perturbed start under a gain policy, and a gait
+transition (with the transition controller or a baseline). Each returns plain data with
+the physical verdict of the walk (``constraints``): a walk that breaks a physical
+constraint is never reported as converged.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import constraints as C
+from .errors import InputError
+from .hybrid import Simulator
+from .library import GaitLibrary
+from .model import NQ, NU, NX
+from .modes import SimMode
+from .settings import StepSettings
+from .supervisor import GaitSupervisor, WalkResult, first_below, walk
+
+# The largest velocity perturbation a walk starts from [rad/s]: far outside every basin of
+# attraction measured here (about 1 rad/s), and still small enough for the integration.
+MAX_PERTURBATION = 10.0
+
+
+def perturbed_state(x_ref: np.ndarray, velocity: float, perturb_all: bool = False) -> np.ndarray:
+    """x_ref with ``velocity`` [rad/s] added to dq3..dq8 (or to every dq with perturb_all)."""
+    if not math.isfinite(velocity):
+        raise InputError("the perturbation must be a finite number")
+    if abs(velocity) > MAX_PERTURBATION:
+        raise InputError(f"the perturbation must lie within +-{MAX_PERTURBATION:g} rad/s, "
+                         f"got {velocity:g}")
+    x0 = np.array(x_ref, dtype=float)
+    x0[NQ + (0 if perturb_all else 2):NX] += velocity
+    return x0
+
+
+def walk_summary(result: WalkResult, reference_of, params, first: int = 5) -> dict:
+    """Per-step errors, gains, torques and the physical verdict of a walk.
+
+    ``steps_to_converge`` is the first step within the convergence tolerance, and null
+    when the walk fell or any of its steps broke a physical constraint."""
+    errs = result.errors(reference_of)
+    verdict = result.verdict(C.PhysicalLimits.from_params(params))
+    conv = first_below(errs, params.feedback.convergence_tol)
+    steps = result.steps
+    head = steps[:first]
+    per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
+    return {
+        "steps_walked": len(steps),
+        "steps_to_converge": conv if verdict.valid and result.fell is None else None,
+        "error_per_step": errs,
+        "gain_index_per_step": [p.gain_index for p in result.plans],
+        "beta_norm_per_step": [float(np.linalg.norm(p.amplitude)) if p.mode == "event" else 0.0
+                               for p in result.plans],
+        "mode_per_step": [p.mode for p in result.plans],
+        "gait_per_step": [p.gait for p in result.plans],
+        "peak_torque_per_step": [s.peak_torque for s in steps],
+        f"peak_torque_first{first}": float(np.max(per_joint)),
+        f"peak_torque_per_joint_first{first}": per_joint.tolist(),
+        "min_normal_force": min((s.min_normal_force for s in steps), default=float("nan")),
+        "max_friction_ratio": max((s.max_friction_ratio for s in steps), default=float("nan")),
+        "fell": result.fell,
+        **verdict.summary(),
+    }
+
+
+def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, tol: float,
+               record_dt: float | None):
+    """A simulator, step settings and a supervisor for walking ``gait`` in ``mode``."""
+    g = lib.gait(gait)
+    sim = Simulator.from_params(params)
+    settings = StepSettings.from_params(params, g.step_duration, mode=mode, rtol=tol, atol=tol,
+                                        record_dt=record_dt)
+    sup = GaitSupervisor.from_params(params, lib, gait, policy,
+                                     lib.references(settings.mode, settings.control_rate))
+    return sim, settings, sup
+
+
+def _stop(params, stop_on_violation: bool):
+    return C.PhysicalLimits.from_params(params) if stop_on_violation else None
+
+
+def perturbation_experiment(params, lib: GaitLibrary, name: str, velocity: float,
+                            policy: str, steps: int, perturb_all: bool = False,
+                            mode: SimMode = SimMode.CONTINUOUS, record_dt: float | None = None,
+                            tol: float = 1e-9, x0: np.ndarray | None = None,
+                            stop_on_violation: bool = False) -> tuple[dict, WalkResult]:
+    """Section 4: start at x_ref + perturbation (or at x0), walk ``steps`` steps."""
+    sim, settings, sup = walk_setup(params, lib, name, policy, mode, tol, record_dt)
+    x0 = perturbed_state(sup.reference(name), velocity, perturb_all) if x0 is None else x0
+    result = walk(sim, sup, x0, steps, settings, stop_on_violation=_stop(params,
+                                                                         stop_on_violation))
+    summary = walk_summary(result, sup.reference, params)
+    summary.update({"gait": name, "policy": policy, "perturb_velocity": velocity,
+                    "perturb_all": perturb_all, "mode": mode,
+                    "initial_error": float(np.linalg.norm(x0 - sup.reference(name)))})
+    return summary, result
+
+
+def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
+                          baseline: str | None = None, steps_before: int = 3,
+                          steps_after: int | None = None, mode: SimMode = SimMode.CONTINUOUS,
+                          record_dt: float | None = 2e-3, tol: float = 1e-9,
+                          policy: str = "adaptive", window: int = 5,
+                          stop_on_violation: bool = False) -> tuple[dict, WalkResult]:
+    """Section 4: walk the source gait (from its fixed point), request the transition after
+    ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller,
+    through the library's fewest feasible one-step transitions if ``target`` is no
+    neighbour), ``direct`` or ``naive``. ``steps_after`` defaults to 20 per hop. The torque
+    window is the steps from the request to the last gait switch and the ``window`` steps
+    after it."""
+    lib.gait(target)
+    sim, settings, sup = walk_setup(params, lib, source, policy, mode, tol, record_dt)
+    if target == source:
+        raise InputError(f"{source!r} is already the gait walked; name another target")
+    if baseline is None:
+        path = sup.plan_path(target)
+        if not path:
+            raise InputError(sup.why_no_path(target))
+    else:
+        path = [source, target]
+    steps_after = 20 * (len(path) - 1) if steps_after is None else steps_after
+    result = walk(sim, sup, sup.reference(source), steps_before + steps_after, settings,
+                  requests={steps_before: (target, baseline is None, baseline or "direct")},
+                  stop_on_violation=_stop(params, stop_on_violation))
+    tgt_ref = sup.reference(target)
+    k0 = steps_before                               # the request comes after step k0
+    after, plans_after = result.steps[k0:], result.plans[k0:]
+    errs = [float(np.linalg.norm(s.x_minus - tgt_ref)) for s in after]
+    summary = walk_summary(result, sup.reference, params)
+    conv = first_below(errs, params.feedback.convergence_tol)
+    switches = [i for i, pl in enumerate(plans_after)
+                if pl.gait != (plans_after[i - 1].gait if i else source)]
+    win = after[:(switches[-1] if switches else 0) + 1 + window]
+    per_joint = np.max([s.peak_torque_per_joint for s in win], axis=0) if win else np.zeros(NU)
+    summary.update({
+        "source": source, "target": target, "baseline": baseline or "transition_controller",
+        "path": path, "switch_steps": [k0 + 1 + i for i in switches],
+        "request_after_step": k0, "transition_step": sup.first_transition_step,
+        "steps_to_converge": conv if summary["physically_valid"] and result.fell is None
+        else None,
+        "error_per_step_after_request": errs,
+        "peak_torque": float(np.max(per_joint)), "peak_torque_per_joint": per_joint.tolist(),
+        "peak_torque_before_request": max((s.peak_torque for s in result.steps[:k0]),
+                                          default=float("nan")),
+        "window_steps": len(win),
+        "min_normal_force": min((s.min_normal_force for s in after), default=float("nan")),
+        "max_friction_ratio": max((s.max_friction_ratio for s in after), default=float("nan")),
+        "min_swing_height": min((s.min_swing_height for s in after), default=float("nan")),
+        "min_liftoff_velocity": min((s.impact.liftoff_velocity for s in after if s.impact),
+                                    default=float("nan")),
+        "mu": params.limits.mu,
+    })
+    return summary, result

@@ -1,0 +1,45 @@
+"""The named choices of the core, as enums (they compare equal to their strings, so they
+travel through JSON, YAML and ROS parameters unchanged)."""
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class SimMode(StrEnum):
+    """How a step is integrated: the analysis mode, or the zero-order hold of the ROS loop."""
+
+    CONTINUOUS = "continuous"
+    SAMPLED = "sampled"
+
+
+class StepMode(StrEnum):
+    """Which output a step walks under."""
+
+    EVENT = "event"              # event-based output of eq. (12) with beta_k
+    TRANSITION = "transition"    # transition output of eq. (23) with xi
+    NOMINAL = "nominal"          # the gait's own h_d of eq. (8) (naive-switch baseline)
+
+
+class Phase(StrEnum):
+    """Where a walk stands with respect to a transition request."""
+
+    WALKING = "walking"          # on a gait, no transition under way
+    WAITING = "waiting"          # accepted, waiting for convergence to start the next hop
+    CONVERGING = "converging"    # a transition step walked, converging to the new gait
+
+
+class Baseline(StrEnum):
+    """The comparisons of section 4 that walk a switch without the transition controller."""
+
+    DIRECT = "direct"            # event-based output toward the new gait from the actual state
+    NAIVE = "naive"              # the new gait's fixed h_d
+
+
+def choice(enum: type[StrEnum], value, what: str):
+    """``value`` as a member of ``enum``, or InputError naming the choices."""
+    from .errors import InputError
+    try:
+        return enum(value)
+    except ValueError:
+        raise InputError(f"unknown {what} {value!r}; expected one of "
+                         f"{', '.join(m.value for m in enum)}") from None

@@ -1,0 +1,172 @@
+"""One way to run a sweep: ``pmap``, a parallel map over a concurrent.futures executor.
+
+Every sweep of the core (the Jacobians of the Poincare map, the gait-design gradients, the
+library build, the robustness map, the trade-off sweep) maps a module-level function over
+a list of tasks with ``pmap``. Each task carries everything it needs (the parameters, the
+states, its seed), so that the result does not depend on which worker runs it or on how
+many there are: a sweep gives the same numbers on the local process pool and on a Dask
+cluster. A worker keeps one ``Simulator`` per parameter set (``simulator``).
+
+Where the tasks run:
+
+* by default, a process pool over this machine's cores, created for the sweep;
+* inside ``with cluster(spec):``, the executor ``spec`` names: ``local`` (the default
+  pool), ``dask-local:N`` (a Dask LocalCluster of N worker processes, stopped at the end)
+  or ``tcp://HOST:PORT`` (a running Dask scheduler). Dask retries a task whose worker was
+  lost.
+
+Progress goes to stderr: a tqdm bar on a terminal, a line every ~10 % otherwise, nothing
+with ``set_quiet(True)``.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from contextvars import ContextVar
+from functools import lru_cache
+from typing import Any, Callable, Iterable
+
+from .errors import InputError
+
+MIN_PARALLEL = 4            # fewer tasks than this run in this process
+DASK_RETRIES = 3            # resubmissions of a task whose worker died
+
+_executor: ContextVar[Executor | None] = ContextVar("biped_executor", default=None)
+_quiet: ContextVar[bool] = ContextVar("biped_quiet", default=False)
+
+
+@lru_cache(maxsize=4)
+def simulator(params):
+    """The worker's Simulator for a parameter set (built once per process)."""
+    from .hybrid import Simulator
+    return Simulator.from_params(params)
+
+
+def set_quiet(quiet: bool) -> None:
+    """Turn the progress display of every later sweep off (or on again)."""
+    _quiet.set(bool(quiet))
+
+
+class Progress:
+    """done/total, rate and ETA on stderr: tqdm on a terminal, a line per ~10 % otherwise."""
+
+    def __init__(self, total: int, desc: str | None):
+        self.total, self.desc, self.done = total, desc, 0
+        self.bar = None
+        self._next = 0.1
+        self._t0 = time.monotonic()
+        if desc is None or _quiet.get() or total == 0:
+            self.desc = None
+        elif sys.stderr.isatty():
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, desc=desc, unit="task", file=sys.stderr, leave=False,
+                            dynamic_ncols=True)
+
+    def update(self) -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(1)
+        elif self.desc is not None and self.done >= self._next * self.total:
+            dt = time.monotonic() - self._t0
+            rate = self.done / dt if dt > 0 else float("inf")
+            eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+            print(f"{self.desc}: {self.done}/{self.total} ({100 * self.done / self.total:.0f} %), "
+                  f"{rate:.2f} tasks/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+            while self._next * self.total <= self.done:
+                self._next += 0.1
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _collect(futures: list, progress: Progress) -> list:
+    try:
+        for _ in as_completed(futures):
+            progress.update()
+        return [f.result() for f in futures]
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
+
+
+def pmap(fn: Callable[[Any], Any], tasks: Iterable, desc: str | None = None,
+         workers: int | None = None) -> list:
+    """[fn(t) for t in tasks], in order, computed in parallel.
+
+    ``fn`` must be a module-level function and each task picklable. ``desc`` names the
+    sweep in the progress display (None: no display)."""
+    tasks = list(tasks)
+    progress = Progress(len(tasks), desc)
+    try:
+        executor = _executor.get()
+        if executor is not None:
+            return _collect([executor.submit(fn, t) for t in tasks], progress)
+        workers = workers or os.cpu_count() or 1
+        if workers <= 1 or len(tasks) < MIN_PARALLEL:
+            out = []
+            for t in tasks:
+                out.append(fn(t))
+                progress.update()
+            return out
+        with ProcessPoolExecutor(min(workers, len(tasks)),
+                                 mp_context=mp.get_context("fork")) as pool:
+            return _collect([pool.submit(fn, t) for t in tasks], progress)
+    finally:
+        progress.close()
+
+
+def parse_cluster(spec: str | None) -> tuple[str, Any]:
+    """("local", None), ("dask-local", N) or ("dask", address); InputError otherwise."""
+    if spec is None or spec == "local":
+        return "local", None
+    if spec.startswith("dask-local:"):
+        try:
+            n = int(spec.split(":", 1)[1])
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise InputError(f"--cluster {spec}: expected dask-local:N with N >= 1 workers")
+        return "dask-local", n
+    if spec.startswith("tcp://") and ":" in spec[6:]:
+        return "dask", spec
+    raise InputError(f"--cluster {spec!r}: expected local, dask-local:N or tcp://HOST:PORT")
+
+
+@contextmanager
+def cluster(spec: str | None, timeout: float = 30.0):
+    """Run every ``pmap`` inside the block on the executor ``spec`` names."""
+    kind, arg = parse_cluster(spec)
+    if kind == "local":
+        yield None
+        return
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    local = None
+    try:
+        if kind == "dask-local":
+            local = LocalCluster(n_workers=arg, threads_per_worker=1, processes=True,
+                                 dashboard_address=None, silence_logs=logging.ERROR)
+            client = Client(local, timeout=timeout)
+        else:
+            client = Client(arg, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        if local is not None:
+            local.close()
+        raise InputError(f"--cluster {spec}: cannot reach the Dask scheduler ({exc})") from None
+    token = _executor.set(client.get_executor(retries=DASK_RETRIES, pure=False))
+    try:
+        yield client
+    finally:
+        _executor.reset(token)
+        client.close()
+        if local is not None:
+            local.close()

@@ -1,0 +1,204 @@
+"""The zero-order-hold loop: the plant advanced one control tick at a time.
+
+This is the one implementation of the sampled mode. The torque computed from the state
+at tick k is held over [t_k, t_k + 1/rate] while the plant (eq. 2) is integrated; an
+impact inside the interval is located on the dense output, the impact map (eq. 3) and the
+relabeling (eq. 7) start the next step, and the tick grid restarts at every impact. The
+offline sampled simulation (``Simulator`` in the sampled mode) and the ROS simulator node
+both run on ``Plant``, so the two give identical states by construction.
+
+Within a 1 ms interval under constant torque the plant is smooth and slow next to the
+step size: scipy's RK45 (Dormand-Prince 5(4)) takes it in one step of 7 evaluations with
+a local error near 1e-11 (at the settings' tolerance, 1e-10 by default).
+
+The plant simulates any finite state it is given and reports what happens: the impact,
+a fall, and each physical constraint broken (``constraints``), once per step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import RK45
+
+from . import constraints as C
+from .errors import InputError
+from .events import EventCache, advance
+from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state
+from .modes import SimMode
+from .records import IMPACT, StepRecord, build_record
+from .settings import StepSettings
+
+
+@dataclass
+class TickResult:
+    """What one zero-order-hold tick of the plant did."""
+
+    event: str | None = None                  # None, "impact", "theta_stop" or "fall"
+    reason: str = ""
+    record: StepRecord | None = None          # the step that just ended
+    impact: ImpactResult | None = None        # its impact (event == "impact")
+    violations: list[C.Margin] = field(default_factory=list)   # newly broken this step
+
+
+class Plant:
+    """The simulated robot under a torque held from outside, one tick at a time.
+
+    With ``limits`` each tick also judges the physical constraints (the ROS simulator's
+    checks); without, the caller judges the step's record (the offline walks)."""
+
+    def __init__(self, model: BipedModel, settings: StepSettings,
+                 limits: C.PhysicalLimits | None):
+        self.model = model
+        self.limits = limits
+        self.events = EventCache(model)
+        self.configure(settings)
+        self.rhs_evals = 0
+        self.time = 0.0                 # simulation time, monotonic across resets [s]
+        self.step = 0
+        self.stance = STANCE_RIGHT
+        self.x: np.ndarray | None = None
+        self._begin_step(np.zeros(2 * NQ), 0, STANCE_RIGHT)
+
+    @classmethod
+    def from_params(cls, params, settings: StepSettings) -> "Plant":
+        return cls(BipedModel(params.robot), settings, C.PhysicalLimits.from_params(params))
+
+    def configure(self, settings: StepSettings) -> None:
+        """Use these settings from the next step on (a reset onto another gait changes the
+        step time limit)."""
+        self.settings = replace(settings, mode=SimMode.SAMPLED)
+        self.dt = 1.0 / settings.control_rate
+
+    @property
+    def step_time(self) -> float:
+        return self._tick * self.dt
+
+    # ---- starting ------------------------------------------------------------------------
+    def reset(self, x_minus0) -> ImpactResult:
+        """Start step 1 at Delta(x^-_0); the initial state counts as the impact of step 0.
+
+        Any finite state is accepted. InputError if the state is not 16 finite numbers or
+        the impact map is not defined there (its result is not finite)."""
+        x0 = as_state(x_minus0, "initial state")
+        try:
+            with np.errstate(all="raise"):
+                impact = self.model.impact(x0)
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError, OverflowError) as exc:
+            raise InputError(f"the impact map is not defined at this initial state "
+                             f"({type(exc).__name__}: {exc})") from None
+        if not np.all(np.isfinite(impact.x_plus)):
+            raise InputError("the impact map is not finite at this initial state")
+        self.begin(impact.x_plus, 1, STANCE_RIGHT)
+        return impact
+
+    def begin(self, x_plus, step: int = 1, stance: int = STANCE_RIGHT) -> None:
+        """Start step ``step`` at the post-impact state ``x_plus``."""
+        self._begin_step(as_state(x_plus, "post-impact state"), step, stance)
+
+    def _begin_step(self, x_plus: np.ndarray, step: int, stance: int) -> None:
+        self.x = np.array(x_plus, dtype=float)
+        self.step = step
+        self.stance = stance
+        self._tick = 0
+        self._step_start = self.time
+        self._evals0 = self.rhs_evals
+        self._ts: list[float] = []
+        self._xs: list[np.ndarray] = []
+        self._us: list[np.ndarray] = []
+        self._grf: list[np.ndarray] = []
+        self._reported: set[str] = set()
+
+    def push(self, impulse_model) -> None:
+        """An impulse on the torso (model axes) applied to the current state."""
+        self.x = self.model.push(self.x, impulse_model)
+
+    # ---- one interval ----------------------------------------------------------------------
+    def _rhs(self, u: np.ndarray):
+        ss, data = self.model.ss, self.model.ss_data
+        tau = np.concatenate(([0.0, 0.0], u))           # B u, constant over the interval
+
+        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+            self.rhs_evals += 1
+            return np.concatenate((x[NQ:], pin.aba(ss, data, x[:NQ], x[NQ:], tau)))
+        return rhs
+
+    def integrate_interval(self, x: np.ndarray, u: np.ndarray, t0: float):
+        """Integrate the plant under constant torque u over [t0, t0 + dt].
+
+        Returns (t_end, x_end, event name or None): the first of impact, theta_dot <= 0,
+        hip too low (and theta_stop if set), located on the dense output.
+        """
+        events = self.events(self.settings)
+        # A state already past an event (e.g. a fall at the previous tick) is not re-detected.
+        g_prev = [g if (g := ev.g(x)) > 0 else np.inf for ev in events]
+        t1 = t0 + self.dt
+        solver = RK45(self._rhs(u), t0, x, t1, rtol=self.settings.rtol,
+                      atol=self.settings.atol, first_step=t1 - t0)
+        hit = advance(solver, events, g_prev, None)
+        if hit is None:
+            return solver.t, solver.y.copy(), None
+        ev, te, xe = hit
+        return te, xe, ev.name
+
+    # ---- one tick --------------------------------------------------------------------------
+    def _new(self, values: dict[str, float]) -> list[C.Margin]:
+        if self.limits is None:
+            return []
+        out = [m for m in C.violations(values, self.limits) if m.constraint not in self._reported]
+        self._reported.update(m.constraint for m in out)
+        return out
+
+    def tick(self, u) -> TickResult:
+        """Hold ``u`` for one tick; detect the impact, a fall or a broken constraint.
+
+        InputError if ``u`` is not 6 finite numbers (the tick is not taken)."""
+        u = as_state(u, "torque command", NU)
+        model, x0 = self.model, self.x
+        ddq = model.forward_dynamics(x0[:NQ], x0[NQ:], u)
+        grf = model.ground_reaction(x0[:NQ], x0[NQ:], ddq)
+        res = TickResult(violations=self._new(C.tick_values(grf, u)))
+        self._ts.append(self.step_time)
+        self._xs.append(x0.copy())
+        self._us.append(u)
+        self._grf.append(grf)
+        try:
+            t_end, x_end, event = self.integrate_interval(x0, u, self._tick * self.dt)
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            t_end, x_end, event = self.step_time, x0, f"integration failed: {exc}"
+        self._tick += 1
+        self.time = self._step_start + t_end
+        self.x = x_end
+        if event is None and t_end >= self.settings.t_max:
+            event = f"no impact within {self.settings.t_max:.3f} s"
+        if event is None:
+            return res
+        self._ts.append(t_end)
+        self._xs.append(x_end.copy())
+        self._us.append(u)
+        res.record = self.finish(event)
+        res.violations += self._new(res.record.values)
+        if event == IMPACT:
+            res.event, res.impact = IMPACT, res.record.impact
+            self._begin_step(res.impact.x_plus, self.step + 1, 1 - self.stance)
+        elif res.record.fall is None:
+            res.event = event                       # theta_stop: the step ends without impact
+        else:
+            res.event, res.reason = "fall", f"step {self.step}: {event}"
+        return res
+
+    def abort(self, reason: str) -> StepRecord:
+        """End the step at the current state, which no torque could be computed for."""
+        self._ts.append(self.step_time)
+        self._xs.append(self.x.copy())
+        self._us.append(self._us[-1] if self._us else np.zeros(NU))
+        return self.finish(reason)
+
+    def finish(self, reason: str) -> StepRecord:
+        """The record of the step so far, ended for ``reason`` (with its impact if any)."""
+        rec = build_record(self.model, self._xs[0], self._ts, self._xs, reason, None,
+                           self.rhs_evals - self._evals0, us=self._us, grf=self._grf)
+        if rec.impacted:
+            rec.impact = self.model.impact(rec.x_minus)
+        return rec

@@ -1,0 +1,114 @@
+"""The basin of attraction, estimated: seeded random velocity perturbations of growing size,
+walked under a gain policy, counted as converged only when no step breaks a physical
+constraint (``constraints``): a walk through the floor or on a lifting foot is no walk.
+
+One sweep (``parallel.pmap``) covers every gait, policy and start asked for, so the maps of a
+whole library (the atlas) run as one parallel job.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import constraints as C
+from .experiments import walk_setup
+from .library import GaitLibrary
+from .model import NX
+from .modes import SimMode
+from .parallel import pmap
+from .supervisor import first_below, walk
+
+ROBUSTNESS_SIZES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)     # perturbation sizes [rad/s]
+WALK_TOL = 1e-9                                        # integration tolerance of the walks
+
+
+def directions(seed: int, sizes, samples: int, dim: int) -> list[tuple[float, np.ndarray]]:
+    """(size, unit direction) of every start, drawn from one seeded generator, in order."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for s in sizes:
+        for _ in range(samples):
+            d = rng.normal(size=dim)
+            out.append((float(s), d / np.linalg.norm(d)))
+    return out
+
+
+def _start_task(task) -> tuple[bool, int | None, str | None, str | None]:
+    """(converged and valid, steps to converge, fall, first violation) of one start."""
+    params, lib, gait, policy, steps, x0 = task
+    sim, settings, sup = walk_setup(params, lib, gait, policy, SimMode.CONTINUOUS, WALK_TOL,
+                                    None)
+    res = walk(sim, sup, x0, steps, settings, stop_when_converged=True)
+    conv = first_below(res.errors(sup.reference), params.feedback.convergence_tol)
+    first = res.verdict(C.PhysicalLimits.from_params(params)).first
+    violation = first[1].message(first[0]) if first else None
+    return conv is not None and res.fell is None and violation is None, conv, res.fell, violation
+
+
+def robustness_maps(params, lib: GaitLibrary, gaits: list[str], policies: list[str],
+                    sizes=ROBUSTNESS_SIZES, samples: int = 24, seed: int = 1, steps: int = 30,
+                    all_velocities: bool = False) -> list[dict]:
+    """One map per (gait, policy): for each size s, ``samples`` seeded random directions d
+    in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1), walk up
+    to ``steps`` steps, and count the starts that converge (the convergence tolerance of
+    the parameter file) without a fall and without breaking a physical constraint."""
+    dim = 8 if all_velocities else 6
+    starts = directions(seed, sizes, samples, dim)
+    tasks, owners = [], []
+    for gait in gaits:
+        g = lib.gait(gait)
+        sub = GaitLibrary({gait: g}, {}, path=lib.path)     # what a task needs, no more
+        for policy in policies:
+            for s, d in starts:
+                x0 = g.x_star.copy()
+                x0[NX - dim:] += s * d
+                tasks.append((params, sub, gait, policy, steps, x0))
+                owners.append((gait, policy, s))
+    results = pmap(_start_task, tasks, desc="robustness")
+    maps = []
+    for gait in gaits:
+        for policy in policies:
+            per_size = []
+            for s in sizes:
+                rs = [r for r, o in zip(results, owners) if o == (gait, policy, float(s))]
+                ok = [r for r in rs if r[0]]
+                per_size.append({
+                    "size": s, "fraction_converged": len(ok) / len(rs), "converged": len(ok),
+                    "samples": len(rs), "falls": sum(1 for r in rs if r[2]),
+                    "constraint_violations": sum(1 for r in rs if r[3] and not r[2]),
+                    "median_steps_to_converge": float(np.median([r[1] for r in ok]))
+                    if ok else None,
+                    "first_violations": [r[3] for r in rs if r[3]][:3]})
+            maps.append({"gait": gait, "policy": policy, "seed": seed, "steps": steps,
+                         "perturbed": "dq1..dq8" if all_velocities else "dq3..dq8",
+                         "sizes": list(sizes),
+                         "fraction_converged": [p["fraction_converged"] for p in per_size],
+                         "per_size": per_size})
+    return maps
+
+
+def robustness_map(params, lib: GaitLibrary, gait: str, policy: str = "adaptive",
+                   sizes=ROBUSTNESS_SIZES, samples: int = 24, seed: int = 1,
+                   steps: int = 30, all_velocities: bool = False) -> dict:
+    """The map of one gait under one policy (``robustness_maps``)."""
+    return robustness_maps(params, lib, [gait], [policy], sizes, samples, seed, steps,
+                           all_velocities)[0]
+
+
+def plot_robustness(maps: list[dict], path, tol: float) -> None:
+    """Fraction of converging starts against the perturbation size, one curve per map."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for m in maps:
+        ax.plot(m["sizes"], m["fraction_converged"], "o-",
+                label=f"{m['gait']}, {m['policy']}")
+    ax.set_xlabel(f"velocity perturbation |d(dq)| on {maps[0]['perturbed']} [rad/s]")
+    ax.set_ylabel(f"fraction converging to {tol:g}, every step valid")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Basin of attraction (random directions, seeded)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

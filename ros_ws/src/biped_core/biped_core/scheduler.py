@@ -1,0 +1,67 @@
+"""Algorithm 1: the step-by-step choice of the feedback gain K_{n_k} (section 3.2).
+
+Gain policies: ``adaptive`` (Algorithm 1), a fixed gain ``K1``..``K4``, or ``none``
+(beta = 0, no event-based feedback).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+from .model import NU, NX
+
+ADAPTIVE = "adaptive"
+NO_FEEDBACK = "none"
+POLICIES = (ADAPTIVE, NO_FEEDBACK)
+
+
+def check_policy(policy: str, gain_names: list[str]) -> str:
+    if policy in POLICIES or policy in gain_names:
+        return policy
+    raise InputError(f"unknown gain policy {policy!r}; expected one of "
+                     f"{', '.join(list(POLICIES) + list(gain_names))}")
+
+
+class GainScheduler:
+    """Chooses K_{n_k} step by step: Algorithm 1 (``adaptive``), a fixed K_m, or none.
+
+    Reading of Algorithm 1 (as printed it would compute beta once and could only jump):
+    after step k, with dx_k = x_k - x* and dx_{k-1} = x_{k-1} - x*, start at m = n_k and,
+    while m < 4, compute the candidate beta = -K_{m+1} dx_k; if ||dx_k|| < ||dx_{k-1}|| and
+    ||beta|| < epsilon, accept (m = m + 1) and try the next gain, otherwise stop. Then
+    n_{k+1} = m and beta_{k+1} = -K_{n_{k+1}} dx_k. "||x_k|| < ||x_{k-1}||" is read as the
+    error norms. The index starts at n_1 = 1, never decreases and never exceeds the number
+    of gains. ``epsilon`` is the parameter file's ``feedback.algorithm_epsilon``.
+    """
+
+    def __init__(self, gains: dict[str, np.ndarray], policy: str, epsilon: float):
+        self.gains = gains
+        self.names = list(gains)
+        self.policy = check_policy(policy, self.names)
+        self.epsilon = float(epsilon)
+        self.index = self.names.index(policy) + 1 if policy in self.names else 1
+        self.last_error: float | None = None
+
+    def gain(self, index: int) -> np.ndarray:
+        return self.gains[self.names[index - 1]]
+
+    def beta(self, dx: np.ndarray) -> tuple[np.ndarray, int]:
+        """beta for the next step from dx = x_{k-1} - x*, updating the gain index first.
+
+        Returns (beta, n) where n is the gain index used (0 for no feedback).
+        """
+        dx = np.asarray(dx, dtype=float).reshape(NX)
+        err = float(np.linalg.norm(dx))
+        if self.policy == NO_FEEDBACK:
+            self.last_error = err
+            return np.zeros(NU), 0
+        if self.policy == ADAPTIVE and self.last_error is not None:
+            m = self.index
+            while m < len(self.names):
+                cand = -self.gain(m + 1) @ dx
+                if not (err < self.last_error and float(np.linalg.norm(cand)) < self.epsilon):
+                    break
+                m += 1
+            self.index = m
+        self.last_error = err
+        return -self.gain(self.index) @ dx, self.index
