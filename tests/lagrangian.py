@@ -1,7 +1,7 @@
 """An independent point-mass Lagrangian formulation of the biped, for cross-checks.
 
 It shares no code with ``biped_core.model`` (no Pinocchio): the forward kinematics are
-the formulas of MODEL.md written out with plain rotation matrices, evaluated on
+the formulas of docs/model.md written out with plain rotation matrices, evaluated on
 second-order Taylor jets. For q(t) = q + t v, the jet of a point p(q(t)) has the
 coefficients [p, J v, (1/2) d2p[v, v]], all exact to rounding, so
 
@@ -76,7 +76,7 @@ def vec(*xs):
 
 
 def forward_kinematics(qj: list, p: dict, w_sign: float = 1.0, base=None) -> dict:
-    """MODEL.md's kinematics on jets. qj = [q0, q1..q8] jets; base = stance-foot jet."""
+    """The kinematics of docs/model.md on jets. qj = [q0, q1..q8] jets; base = stance-foot jet."""
     L1, L2, W, L3 = p["L1"], p["L2"], w_sign * p["W"], p["L3"]
     q0, q1, q2, q3, q4, q5, q6, q7, q8 = qj
     foot = base if base is not None else vec(0, 0, 0)

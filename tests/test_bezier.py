@@ -30,7 +30,7 @@ def test_power_basis_equals_bernstein_form(library):
 
 
 def test_bezier_matches_both_states(library):
-    """Coefficients from x+ and x- (MODEL.md check 2): positions and slopes at both ends."""
+    """Coefficients from x+ and x- (docs/model.md check 2): positions and slopes at both ends."""
     g = library.gait("gait2")
     bz = bezier_between(g.x_plus, g.x_star)
     for x in (g.x_plus, g.x_star):

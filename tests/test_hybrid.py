@@ -10,7 +10,7 @@ from biped_core.poincare import poincare_step
 
 @pytest.mark.parametrize("gait,bound", [("gait1", 0.03), ("gait2", 0.005)])
 def test_one_step_from_published_state_returns_near_it(sim, published, settings, gait, bound):
-    """MODEL.md check 2: ||P(x-) - x-|| with the Bezier built from Delta(x-) and x-."""
+    """docs/model.md check 2: ||P(x-) - x-|| with the Bezier built from Delta(x-) and x-."""
     x = published[gait]
     rec = poincare_step(sim, x, x, np.zeros(NU), settings(gait))
     assert np.linalg.norm(rec.x_minus - x) < bound

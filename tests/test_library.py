@@ -26,7 +26,8 @@ def test_library_fixed_points_are_periodic(sim, library, published, settings, ga
 
 @pytest.mark.parametrize("gait", ["gait1", "gait2"])
 def test_open_loop_map_is_unstable_as_in_table2(library, gait):
-    """MODEL.md check 3: largest eigenvalue negative and outside the unit circle, one near 0.89."""
+    """docs/model.md check 3: the largest eigenvalue negative, outside the unit circle; one
+    near 0.89."""
     ev = [complex(re, im) for re, im in library.gait(gait).eigenvalues_open_loop]
     assert ev[0].real < -1.0 and abs(ev[0].imag) < 1e-9
     assert any(abs(e - 0.89) < 0.02 for e in ev)

@@ -67,7 +67,7 @@ def test_kinematics_follow_model_md(model, robot_dict):
 
 @pytest.mark.parametrize("gait,length", [("gait1", 0.160), ("gait2", 0.151)])
 def test_published_states_lie_on_switching_surface(model, published, gait, length):
-    """MODEL.md check 1."""
+    """docs/model.md check 1."""
     foot = model.swing_foot(published[gait][:NQ])
     assert abs(foot[2]) < 5e-4
     assert foot[0] == pytest.approx(length, abs=0.002)
@@ -81,7 +81,7 @@ def test_impact_map_against_independent_formulation(model, published, robot_dict
     ref = lagrangian.impact(x, robot_dict)
     assert rel(ours.dqe_plus, ref["dqe_plus"]) < 1e-9
     assert rel(ours.impulse, ref["impulse"]) < 1e-9
-    # Sanity of MODEL.md: energy never rises, the ground pushes, the old stance foot lifts off.
+    # Sanity (docs/model.md): energy never rises, the ground pushes, the old stance foot lifts off.
     assert ours.kinetic_energy_ratio < 1.0
     assert ours.impulse[2] > 0
     assert ours.liftoff_velocity > 0

@@ -97,10 +97,16 @@ class ControllerNode(Node):
             if not msg.step_start:
                 self.get_logger().warning(f"step {step}: first tick missed; the output starts "
                                           f"from the current state")
-            out = self.outputs[step] = plan.output(x)
+            try:
+                out = self.outputs[step] = plan.output(x)
+            except (ArithmeticError, ValueError) as exc:
+                self.fault(msg, f"step {step}: the step's output cannot be built from its "
+                                f"StepCommand and x+ ({type(exc).__name__}: {exc})")
+                return
         try:
-            u = self.controller.torque(out, x)
-        except np.linalg.LinAlgError as exc:
+            with np.errstate(all="ignore"):
+                u = self.controller.torque(out, x)
+        except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
             self.fault(msg, f"step {step}: no torque can be computed: {exc}")
             return
         if not T.finite(u):

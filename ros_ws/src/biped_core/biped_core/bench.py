@@ -17,6 +17,7 @@ from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NU
 from .modes import SimMode
+from .paths import paper_experiment
 from .settings import StepSettings
 
 
@@ -38,7 +39,7 @@ def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -
     g = lib.gait(gait)
     sim = Simulator.from_params(params)
     settings = StepSettings.from_params(params, g.step_duration, rtol=1e-9, atol=1e-9)
-    x0 = perturbed_state(g.x_star, 0.03)
+    x0 = perturbed_state(g.x_star, paper_experiment()["perturbation"])
     sup = GaitSupervisor.from_params(params, lib, gait, "adaptive")
     sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)), settings)  # warm
     per_step = []
@@ -91,8 +92,9 @@ def bench_jacobian(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
 def bench_simulate(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
     """simulate_30_steps_s: the section-4 experiment (adaptive policy, 30 steps)."""
     from .experiments import perturbation_experiment
-    med, _ = _median_time(lambda: perturbation_experiment(params, lib, gait, 0.03,
-                                                          "adaptive", 30), 3)
+    ex = paper_experiment()
+    med, _ = _median_time(lambda: perturbation_experiment(params, lib, gait, ex["perturbation"],
+                                                          "adaptive", ex["steps"]), 3)
     return {"simulate_30_steps_s": med}
 
 

@@ -1,7 +1,7 @@
 """Virtual-constraint profiles in the phase variable theta.
 
 * the cubic Bezier polynomial h_d(alpha, theta) of eq. (9), with its coefficients
-  deduced from an initial and a final state (MODEL.md, check 2);
+  deduced from an initial and a final state (docs/model.md, check 2);
 * the fifth-order "bump" that both the shaping term h_s(theta, beta) of eq. (13) and the
   transition correction h_m(theta, xi) of eq. (24) are made of.
 
@@ -53,7 +53,7 @@ class Bezier:
 
 
 def bezier_between(x_plus: np.ndarray, x_minus: np.ndarray) -> Bezier:
-    """Cubic Bezier from the initial state x^+ to the final state x^- (MODEL.md, check 2).
+    """Cubic Bezier from the initial state x^+ to the final state x^- (docs/model.md, check 2).
 
     alpha_0 = qa^+, alpha_1 = qa^+ + (theta_f - theta_ini)/3 * dqa^+/dtheta^+,
     alpha_2 = qa^- - (theta_f - theta_ini)/3 * dqa^-/dtheta^-, alpha_3 = qa^-,

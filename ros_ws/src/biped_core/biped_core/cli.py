@@ -14,7 +14,9 @@ from pathlib import Path
 from . import analysis, experiments, robustness
 from .errors import BipedError
 from .library import DEFAULT_LIBRARY_FILE, load_library, save_library
+from .modes import SimMode
 from .params import load_params
+from .paths import paper_experiment
 from .serialize import plain
 
 
@@ -199,9 +201,12 @@ def cmd_transition_simulate(args) -> None:
 
 
 def cmd_reproduce(args) -> None:
-    from .reproduce import replace_block, reproduce
+    from .paths import output_dir
+    from .reproduce import find_block, replace_block, reproduce
     params, lib = _load(args)
-    out = Path(args.out)
+    if args.readme:
+        find_block(Path(args.readme), "reproduction")         # before the work, not after
+    out = output_dir(args.out)
     reproduce(params, lib, out, progress=lambda m: print(m, file=sys.stderr))
     table = (out / "reproduction.md").read_text()
     print(table)
@@ -253,6 +258,7 @@ def cmd_robustness(args) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    ex = paper_experiment()          # the defaults of the paper's section-4 experiment
     ap = argparse.ArgumentParser(prog="biped", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -298,13 +304,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="walk from a velocity perturbation (section 4)")
     _common(p)
     p.add_argument("--gait", required=True)
-    p.add_argument("--perturb-velocity", type=float, default=0.03)
+    p.add_argument("--perturb-velocity", type=float, default=ex["perturbation"],
+                   help="[rad/s] on dq3..dq8 (default: the paper's section-4 experiment)")
     p.add_argument("--perturb-all", action="store_true",
                    help="also perturb dq1, dq2 (leaves this model's basin of attraction)")
     p.add_argument("--policy", default="adaptive",
                    help="adaptive, K1..K4 or none (default adaptive)")
-    p.add_argument("--steps", type=int, default=30)
-    p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
+    p.add_argument("--steps", type=int, default=ex["steps"])
+    p.add_argument("--mode", choices=list(SimMode), default=SimMode.CONTINUOUS)
     p.add_argument("--state", help="start from this pre-impact state instead (16 numbers)")
     p.add_argument("--stop-on-violation", action="store_true",
                    help="end the walk at the first step that breaks a physical constraint")
@@ -315,8 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gaits", nargs="+", default=["gait1", "gait2"])
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--policy", default="adaptive")
-    p.add_argument("--perturb-velocity", type=float, default=0.03)
-    p.add_argument("--mode", choices=("continuous", "sampled"), default="sampled")
+    p.add_argument("--perturb-velocity", type=float, default=ex["perturbation"],
+                   help="[rad/s] on dq3..dq8 (default: the paper's section-4 experiment)")
+    p.add_argument("--mode", choices=list(SimMode), default=SimMode.SAMPLED)
     p.set_defaults(func=cmd_demo)
     tr = sub.add_parser("transition", help="the transition controller").add_subparsers(
         dest="tr_cmd", required=True)
@@ -334,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", dest="target", required=True)
     p.add_argument("--baseline", choices=("direct", "naive"))
     p.add_argument("--steps", type=int, help="steps after the request (default: 20 per hop)")
-    p.add_argument("--mode", choices=("continuous", "sampled"), default="continuous")
+    p.add_argument("--mode", choices=list(SimMode), default=SimMode.CONTINUOUS)
     p.add_argument("--stop-on-violation", action="store_true",
                    help="end the walk at the first step that breaks a physical constraint")
     p.set_defaults(func=cmd_transition_simulate)

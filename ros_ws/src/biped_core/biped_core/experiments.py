@@ -14,7 +14,7 @@ from .errors import InputError
 from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NQ, NU, NX
-from .modes import SimMode
+from .modes import SimMode, StepMode
 from .settings import StepSettings
 from .supervisor import GaitSupervisor, WalkResult, first_below, walk
 
@@ -51,8 +51,8 @@ def walk_summary(result: WalkResult, reference_of, params, first: int = 5) -> di
         "steps_to_converge": conv if verdict.valid and result.fell is None else None,
         "error_per_step": errs,
         "gain_index_per_step": [p.gain_index for p in result.plans],
-        "beta_norm_per_step": [float(np.linalg.norm(p.amplitude)) if p.mode == "event" else 0.0
-                               for p in result.plans],
+        "beta_norm_per_step": [float(np.linalg.norm(p.amplitude))
+                               if p.mode == StepMode.EVENT else 0.0 for p in result.plans],
         "mode_per_step": [p.mode for p in result.plans],
         "gait_per_step": [p.gait for p in result.plans],
         "peak_torque_per_step": [s.peak_torque for s in steps],

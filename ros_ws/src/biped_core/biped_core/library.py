@@ -19,6 +19,7 @@ import yaml
 
 from .errors import ConfigError, UnknownGaitError
 from .model import NU, NX
+from .modes import SimMode
 from .params import number_field
 from .paths import DEFAULT_LIBRARY_FILE, read_yaml
 from .serialize import plain
@@ -91,7 +92,7 @@ class GaitLibrary:
         """The state each gait's walk converges to in a simulation mode (the reference of
         dx in eq. 15): x* in continuous time, the stored fixed point of the sampled loop in
         the sampled mode at its control rate (gaits without one for that rate: x*)."""
-        if mode != "sampled":
+        if mode != SimMode.SAMPLED:
             return {n: g.x_star for n, g in self.gaits.items()}
         return {n: (g.sampled["fixed_point"] if g.sampled and abs(
                     g.sampled["control_rate"] - control_rate) < 1e-9 else g.x_star)

@@ -1,6 +1,6 @@
 """Parameters of the robot, the controller and the limits, read from one YAML file.
 
-The shipped file is ``biped_core/data/robot.yaml``; every number of MODEL.md lives
+The shipped file is ``biped_core/data/robot.yaml``; every number of docs/model.md lives
 there and nowhere else. ``load_params(path)`` reads another file with the same
 schema (for a user's own robot).
 """
@@ -17,7 +17,7 @@ from .paths import DEFAULT_PARAMS_FILE, read_yaml
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Structural parameters (MODEL.md): point masses, no rotational inertia."""
+    """Structural parameters (docs/model.md): point masses, no rotational inertia."""
 
     g: float
     L1: float

@@ -1,6 +1,7 @@
 """Locations of the data files shipped with the package."""
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,38 @@ DEFAULT_PARAMS_FILE = DATA_DIR / "robot.yaml"
 DEFAULT_LIBRARY_FILE = DATA_DIR / "gait_library.yaml"
 LIBRARY_SPEC_FILE = DATA_DIR / "gait_library_spec.yaml"
 PAPER_RESULTS_FILE = DATA_DIR / "paper_results.yaml"
+
+
+def paper_experiment() -> dict:
+    """The section-4 experiment of the paper (gait, perturbation, steps): the defaults of
+    ``biped simulate`` and what the reproduction and the benchmarks walk."""
+    return read_yaml(PAPER_RESULTS_FILE, "paper results")["experiment"]
+
+
+def output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Create the folder ``path`` (and its parents) or raise ConfigError saying why not; a
+    long computation calls this before it starts, so that its result has a place to go."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"cannot write the {what} {p}: {exc.strerror or exc}") from None
+    return p
+
+
+def output_file(path: str | Path, what: str = "output file") -> Path:
+    """Check that ``path`` can be written (its folder exists or can be made, and it is not a
+    folder) before a long computation starts; raise ConfigError otherwise."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"cannot write the {what} {p}: it is a folder")
+    output_dir(p.parent if str(p.parent) else ".", f"folder of the {what}")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ConfigError(f"cannot write the {what} {p}: permission denied")
+    return p
 
 
 def read_yaml(path: str | Path, what: str) -> Any:

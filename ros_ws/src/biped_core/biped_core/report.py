@@ -16,7 +16,9 @@ import numpy as np
 
 from . import constraints as C
 from .mcaplog import Log, read_log
+from .modes import StepMode
 from .serialize import plain
+from .supervisor import first_below
 
 MODES = {0: "event", 1: "transition", 2: "nominal"}
 STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LOCKSTEP_TIMEOUT",
@@ -148,15 +150,16 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     rows = step_table(log, limits)
     statuses = run_messages(log, "/biped/status", last_run(log))
-    trans = [r["step"] for r in rows if r["mode"] == "transition"]
+    trans = [r["step"] for r in rows if r["mode"] == StepMode.TRANSITION]
     first = trans[0] if trans else None
     conv = None
     violations = [v for r in rows for v in r["violations"]]
     reported = [s.reason for s in statuses if s.status == CONSTRAINT_VIOLATED]
     valid = not violations and not reported
     if first is not None and valid:
-        conv = next((r["step"] for r in rows if r["step"] >= first and r["error_norm"] is not None
-                     and r["error_norm"] < tol), None)
+        after = [r for r in rows if r["step"] >= first and r["error_norm"] is not None]
+        k = first_below([r["error_norm"] for r in after], tol, start=0)
+        conv = after[k]["step"] if k is not None else None
     summary = {
         "log": str(log_path), "complete": log.complete, "message_counts": log.counts(),
         "steps": len(rows), "transition_steps": trans,

@@ -103,10 +103,12 @@ def reproduce(params, lib: GaitLibrary, out: Path, progress=None) -> dict:
                             "spectral_radius": gains["spectral_radius"][n]}
                         for n in gains["eigenvalues"]}
 
-    say("Section 4: 0.03 rad/s on dq3..dq8, 30 steps per policy")
+    ex = paper["experiment"]
+    say(f"Section 4: {ex['perturbation']} rad/s on dq3..dq8, {ex['steps']} steps per policy")
     runs, conv = {}, {}
     for pol in ("K1", "K2", "K3", "K4", "adaptive", "none"):
-        summ, res = experiments.perturbation_experiment(params, lib, "gait1", 0.03, pol, 30,
+        summ, res = experiments.perturbation_experiment(params, lib, ex["gait"],
+                                                        ex["perturbation"], pol, ex["steps"],
                                                         record_dt=1e-3)
         runs[pol] = res
         conv[pol] = {"paper": paper["steps_to_converge"].get(pol), "ours":
@@ -116,9 +118,10 @@ def reproduce(params, lib: GaitLibrary, out: Path, progress=None) -> dict:
     result["steps_to_converge"] = conv
     phase_portraits({k: runs[k] for k in ("K1", "K4", "adaptive")},
                     out / "fig3_phase_portraits.png",
-                    "Fig. 3: gait 1 from 0.03 rad/s on dq3..dq8 (circle: initial state)")
+                    f"Fig. 3: gait 1 from {ex['perturbation']} rad/s on dq3..dq8 "
+                    f"(circle: initial state)")
     torque_plot({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig4_torques.png",
-                "Fig. 4: torques over the first five steps", steps=5)
+                "Fig. 4: torques over the first five steps", steps=ex["torque_steps"])
 
     say("Section 4: transition gait 2 -> gait 1")
     trans = {}
@@ -169,11 +172,11 @@ def validity(summary: dict) -> dict:
 
 
 def _verdicts(runs: dict) -> str:
-    """'a, b valid; c not (reason)' for a dict of run label -> recorded verdict."""
+    """'valid: a; b. Not valid: c (reason)' for run label -> recorded verdict."""
     ok = [k for k, v in runs.items() if v["physically_valid"]]
     bad = [f"{k} ({v['first_violation'] or 'fell: ' + str(v.get('fell'))})"
            for k, v in runs.items() if not v["physically_valid"]]
-    return ", ".join(ok) + " valid" + (f"; not valid: {'; '.join(bad)}" if bad else "")
+    return "valid: " + "; ".join(ok) + (f". Not valid: {'; '.join(bad)}" if bad else "")
 
 
 def markdown(r: dict) -> str:
@@ -184,7 +187,8 @@ def markdown(r: dict) -> str:
                     f"{', '.join(f'{e:+.4f}' for e in v['paper'])} | {_fmt_eigs(v['ours'])} |")
     for n in ("K1", "K4", "adaptive", "K2", "K3", "none"):
         v = r["steps_to_converge"][n]
-        ours = v["ours"] if v["ours"] else "none in 30" + (" (fell)" if v["fell"] else "")
+        ours = v["ours"] if v["ours"] else f"none in {p['experiment']['steps']}" + (
+            " (fell)" if v["fell"] else "")
         rows.append(f"| steps to converge (2e-6), {n} | {v['paper'] if v['paper'] else '-'} | "
                     f"{ours} |")
     rows.append(f"| section 4 experiment: physically valid walks | - | "
@@ -219,14 +223,22 @@ def markdown(r: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def replace_block(path: Path, name: str, text: str) -> None:
-    """Replace what lies between ``<!-- name:begin -->`` and ``<!-- name:end -->``."""
+def find_block(path: Path, name: str) -> tuple[str, int, int]:
+    """The text of ``path`` and the span between ``<!-- name:begin -->`` and
+    ``<!-- name:end -->``; ConfigError if the file cannot be read or has no such block."""
     try:
         doc = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read {path}: {exc}") from None
+        raise ConfigError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") \
+            from None
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = doc.find(begin), doc.find(end)
     if i < 0 or j < i:
         raise ConfigError(f"{path} has no {begin} ... {end} block to write the table into")
-    path.write_text(doc[:i + len(begin)] + "\n" + text.strip() + "\n" + doc[j:])
+    return doc, i + len(begin), j
+
+
+def replace_block(path: Path, name: str, text: str) -> None:
+    """Replace what lies between ``<!-- name:begin -->`` and ``<!-- name:end -->``."""
+    doc, i, j = find_block(path, name)
+    path.write_text(doc[:i] + "\n" + text.strip() + "\n" + doc[j:])

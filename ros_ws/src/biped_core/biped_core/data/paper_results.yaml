@@ -1,4 +1,9 @@
 # Numbers printed in Yuan, Ge & Gan, for the reproduction tables (`biped reproduce`).
+experiment:                   # section 4: the perturbed start of Table 2 and Figs. 3-4
+  gait: gait1
+  perturbation: 0.03          # [rad/s] added to each actuated joint velocity dq3..dq8
+  steps: 30                   # steps walked
+  torque_steps: 5             # Fig. 4: the torques of the first five steps
 table2:                       # three largest eigenvalues of the closed-loop map, gait 1
   K1: [0.4282, -0.2931, -0.2086]
   K2: [0.3130, -0.3093, -0.1922]
