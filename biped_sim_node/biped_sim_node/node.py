@@ -90,19 +90,21 @@ class SimNode(Node):
         self.references = self.library.references(SimMode.SAMPLED, self.rate)
 
         self.pub_state = T.publisher(self, T.STATE, lean=True)
+        self.state_msg = HybridState()
         self.pub_impact = T.publisher(self, T.IMPACT)
         self.pub_status = T.publisher(self, T.SIM_STATUS)
         self.pub_clock = T.publisher(self, T.CLOCK, lean=True)
         self.pub_joints = T.publisher(self, T.JOINT_STATES, lean=True)
         # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.SIM_NODE}_lockstep")
-        T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True)
+        T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True,
+                       logger=self.get_logger())
         T.subscription(self, T.FAULT, self.on_fault)
         T.subscription(self, T.IMPACT, self.on_other_run)
         T.subscription(self, T.SIM_STATUS, self.on_other_run)
-        self.create_service(ResetSimulation, "~/reset", self.on_reset)
-        self.create_service(ApplyPush, "~/push", self.on_push)
-        self.create_service(Trigger, "~/resume", self.on_resume)
+        T.service(self, ResetSimulation, "~/reset", self.on_reset)
+        T.service(self, ApplyPush, "~/push", self.on_push)
+        T.service(self, Trigger, "~/resume", self.on_resume)
 
         self.run_id = 0
         self.own_runs: set[int] = {0}
@@ -184,7 +186,7 @@ class SimNode(Node):
 
     def publish_state(self) -> None:
         p = self.plant
-        msg = HybridState()
+        msg = self.state_msg                # one message, refilled: it is sent at publish
         msg.header.stamp = T.to_stamp(p.time)
         msg.run_id = self.run_id
         msg.step_index = p.step

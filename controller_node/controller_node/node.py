@@ -43,12 +43,15 @@ class ControllerNode(Node):
         self.pending = None
         self.failed = False                # a Fault was published for this run
         self.pub = T.publisher(self, T.TORQUE, lean=True)
+        self.cmd = TorqueCommand()
         self.pub_fault = T.publisher(self, T.FAULT)
         # The 1 kHz states (and the step commands they wait for) are served by a bare node
         # of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.CONTROLLER_NODE}_lockstep")
-        T.subscription(self.lockstep_node, T.STATE, self.on_state, lean=True)
-        T.subscription(self.lockstep_node, T.STEP_COMMAND, self.on_step_command)
+        T.subscription(self.lockstep_node, T.STATE, self.on_state, lean=True,
+                       logger=self.get_logger())
+        T.subscription(self.lockstep_node, T.STEP_COMMAND, self.on_step_command,
+                       logger=self.get_logger())
 
     def on_step_command(self, msg) -> None:
         try:
@@ -112,7 +115,8 @@ class ControllerNode(Node):
         if not T.finite(u):
             self.fault(msg, f"step {step}: the control law gave a non-finite torque")
             return
-        cmd = TorqueCommand(step_index=step, effort=u, run_id=msg.run_id)
+        cmd = self.cmd                      # one message, refilled: it is sent at publish
+        cmd.step_index, cmd.effort, cmd.run_id = step, u, msg.run_id
         cmd.header.stamp = msg.header.stamp
         self.pub.publish(cmd)
 

@@ -58,9 +58,9 @@ class GaitManagerNode(Node):
         self.pub_status = T.publisher(self, T.GAIT_STATUS)
         self.pub_fault = T.publisher(self, T.FAULT)
         T.subscription(self, T.IMPACT, self.on_impact)
-        self.create_service(TransitionToGait, "~/transition_to_gait", self.on_transition)
-        self.create_service(ListGaits, "~/list_gaits", self.on_list)
-        self.create_service(SetGainPolicy, "~/set_gain_policy", self.on_policy)
+        T.service(self, TransitionToGait, "~/transition_to_gait", self.on_transition)
+        T.service(self, ListGaits, "~/list_gaits", self.on_list)
+        T.service(self, SetGainPolicy, "~/set_gain_policy", self.on_policy)
 
     def new_supervisor(self, gait: str) -> GaitSupervisor:
         return GaitSupervisor.from_params(self.params, self.library, gait, self.policy,

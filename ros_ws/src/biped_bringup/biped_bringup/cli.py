@@ -32,26 +32,67 @@ def _imports():
         sys.exit(NOT_SOURCED.format(name=exc.name))
 
 
-def _client():
-    import rclpy
+def _say(text: str, err: bool = False) -> None:
+    """Print a line; a terminal that went away (SIGHUP) is no reason for a traceback."""
+    try:
+        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+    except OSError:
+        pass
 
+
+def _init_rclpy() -> None:
+    """rclpy without its own signal handlers: SIGINT, SIGTERM and SIGHUP all raise
+    KeyboardInterrupt here, so every stop takes the same clean path."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from biped_bringup.nodeutil import install_stop_handlers
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    install_stop_handlers()
+
+
+def _client():
     from biped_bringup.launcher import Client
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
+    from biped_bringup.domains import check_domain
+    check_domain(int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+    _init_rclpy()
     return Client()
 
 
+def _requested_domain(args) -> int | None:
+    """The domain asked for: --domain-id, else this shell's ROS_DOMAIN_ID, else None."""
+    from biped_core.errors import InputError
+    if args.domain_id is not None:
+        return args.domain_id
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not env:
+        return None
+    try:
+        return int(env)
+    except ValueError:
+        raise InputError(f"ROS_DOMAIN_ID={env!r} is not an integer") from None
+
+
 def cmd_launch(args) -> int:
+    """Exit status: 0 for a scenario that ended with STEP_LIMIT and broke no physical
+    constraint, or a walk stopped by a signal that broke none; 1 for a run that went wrong
+    (a fall, a fault, a timeout, another run's traffic, a broken constraint, a node that
+    died); 2 for bad input; 130 for a scenario interrupted before its end."""
     import rclpy
 
     from biped_bringup import topics as T
+    from biped_bringup.domains import claim
     from biped_bringup.launcher import Client, System, run_scenario
     from biped_bringup.scenario import Scenario, load_scenario
+    from biped_core.errors import BipedError
+    from biped_core.paths import output_dir
 
     scenario = load_scenario(args.scenario) if args.scenario else None
-    out = Path(args.out or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
-    domain = args.domain_id if args.domain_id is not None else \
-        int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    out = output_dir(args.out or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"),
+                     "run folder")
+    lock = claim(_requested_domain(args))
+    domain = lock.domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     sc = scenario or Scenario()
@@ -62,50 +103,107 @@ def cmd_launch(args) -> int:
                      "stats_file": str((out / "sim_stats.json").resolve())},
         T.MANAGER_NODE: {"gain_policy": sc.policy},
     }
-    print(f"biped-ros: ROS_DOMAIN_ID={domain}, localhost discovery; output in {out}/")
+    _say(f"biped-ros: ROS_DOMAIN_ID={domain}, localhost discovery; output in {out}/")
+    if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
+        _say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}")
     system = System(out, domain, overrides, record=not args.no_record)
-    rclpy.init()
+    _init_rclpy()
     client = Client("biped_launcher")
-    result = None
+    result, failure, interrupted = None, None, False
     try:
         system.start()
         client.wait_ready(system)
-        print("biped-ros: all nodes ready")
+        _say("biped-ros: all nodes ready")
         if scenario is None:
-            from biped_interfaces.srv import ResetSimulation
-            r = client.call("reset", ResetSimulation.Request(gait=sc.gait), timeout=30.0)
-            print(f"biped-ros: walking {sc.gait} ({r.message}); Ctrl-C to stop")
-            while not system.dead():
-                rclpy.spin_once(client, timeout_sec=0.2)
+            failure = walk_until_stopped(client, system, sc.gait)
         else:
             if args.scenario:
                 (out / "scenario.yaml").write_text(Path(args.scenario).read_text())
-            result = run_scenario(client, system, scenario)
-            print(f"biped-ros: {result['status']} after {result['steps']} steps "
-                  f"({result['sim_seconds']:.2f} s simulated in {result['wall_seconds']:.2f} s)"
-                  + (f": {result['reason']}" if result["reason"] else ""))
+            result = run_scenario(client, system, scenario, say=_say)
+            _say(f"biped-ros: {result['status']} after {result['steps']} steps "
+                 f"({result['sim_seconds']:.2f} s simulated in {result['wall_seconds']:.2f} s)"
+                 + (f": {result['reason']}" if result["reason"] else ""))
     except KeyboardInterrupt:
-        print("biped-ros: interrupted; stopping the nodes")
+        interrupted = True
+        _say("biped-ros: stopping the nodes")
+    except BipedError as exc:
+        failure = str(exc)
     finally:
         client.destroy_node()
         rclpy.try_shutdown()
-        system.stop()
-    if args.report and system.record:
-        from biped_core.params import load_params
-        from biped_core.report import build_report, format_table
-        summary = build_report(system.log_path, out / "report", load_params())
-        print(format_table(summary["steps_table"]))
-        print(f"biped-ros: log {system.log_path}, report {out / 'report'}/")
+        unclean = system.stop()
+        lock.release()
+    for name, code in unclean.items():
+        if failure is None or name not in failure:
+            failure = failure or system.death(name, code)
+            if name not in failure:
+                _say(f"biped-ros: {system.death(name, code, ' at the stop')}", err=True)
+    if args.report and system.record and system.log_path.is_file():
+        failure = report(system.log_path, out, failure)
+    if failure is not None:
+        _say(f"biped-ros: the run failed: {failure}", err=True)
+        return 1
     if result is not None:
         if result["status"] != "STEP_LIMIT":
-            print(f"biped-ros: the run failed: {result['status']}: {result['reason']}",
-                  file=sys.stderr)
+            _say(f"biped-ros: the run failed: {result['status']}: {result['reason']}", err=True)
             return 1
         if not result["physically_valid"]:
-            print(f"biped-ros: the run broke a physical limit ({len(result['violations'])} "
-                  f"violation(s)), first: {result['violations'][0]}", file=sys.stderr)
+            _say(f"biped-ros: the run broke a physical limit ({len(result['violations'])} "
+                 f"violation(s)), first: {result['violations'][0]}", err=True)
             return 1
+    if interrupted and scenario is not None:
+        _say("biped-ros: interrupted before the scenario ended", err=True)
+        return 130
+    broken = [m.reason for m in client.violations]
+    if broken:
+        _say(f"biped-ros: the walk broke a physical limit ({len(broken)} violation(s)), "
+             f"first: {broken[0]}", err=True)
+        return 1
     return 0
+
+
+def walk_until_stopped(client, system, gait: str) -> str | None:
+    """Walk ``gait`` until a signal (KeyboardInterrupt); returns why the run failed if it
+    did first: a node that died, or a run that ended by itself (a fall, a fault, a lockstep
+    timeout, another run's traffic). Each broken physical constraint is printed."""
+    import rclpy
+
+    from biped_bringup.launcher import STATUS_NAMES
+    from biped_interfaces.srv import ResetSimulation
+    r = client.call("reset", ResetSimulation.Request(gait=gait), timeout=30.0)
+    if not r.success:
+        return f"reset refused: {r.message}"
+    _say(f"biped-ros: walking {gait} ({r.message}); Ctrl-C to stop")
+    seen = 0
+    while True:
+        rclpy.spin_once(client, timeout_sec=0.2)
+        for m in list(client.violations)[seen:]:
+            if m.run_id == r.run_id:
+                _say(f"biped-ros: {m.reason}", err=True)
+        seen = len(client.violations)
+        dead = system.dead()
+        if dead:
+            name, code = next(iter(dead.items()))
+            return system.death(name, code, " during the run")
+        st = client.run_status(r.run_id)
+        if st is not None and st.ended:
+            return f"{STATUS_NAMES.get(st.status, st.status)}: {st.reason}"
+
+
+def report(log_path: Path, out: Path, failure: str | None) -> str | None:
+    """Build the run's report from its log; a damaged log is a failure of its own."""
+    from biped_core.errors import BipedError
+    from biped_core.params import load_params
+    from biped_core.report import build_report, format_table
+    try:
+        summary = build_report(log_path, out / "report", load_params())
+    except BipedError as exc:
+        return failure or f"no report: {exc}"
+    _say(format_table(summary["steps_table"]))
+    _say(f"biped-ros: log {log_path}, report {out / 'report'}/")
+    if not summary["complete"] and failure is None:
+        return f"the log {log_path} is damaged: {summary['damage']}"
+    return failure
 
 
 def cmd_transition(args) -> int:
@@ -142,9 +240,19 @@ def cmd_status(args) -> int:
     from biped_bringup.launcher import STATUS_NAMES
     from biped_bringup.topics import PHASE_TO_MSG
     c = _client()
+    # The latched topics deliver their history first, oldest first: listen until it has all
+    # arrived (nothing new for QUIET s), then report the latest message of each.
+    quiet = 0.3
     deadline = time.monotonic() + args.timeout
-    while time.monotonic() < deadline and (c.gait_status is None or c.sim_status is None):
-        rclpy.spin_once(c, timeout_sec=0.1)
+    last, n = time.monotonic(), -1
+    while time.monotonic() < deadline:
+        rclpy.spin_once(c, timeout_sec=0.05)
+        count = c.received
+        if count != n:
+            n, last = count, time.monotonic()
+        elif c.gait_status is not None and c.sim_status is not None and \
+                time.monotonic() - last > quiet:
+            break
     phases = {v: k for k, v in PHASE_TO_MSG.items()}
     out = {}
     if c.gait_status is not None:
@@ -157,7 +265,7 @@ def cmd_status(args) -> int:
     if c.sim_status is not None:
         s = c.sim_status
         out["sim_status"] = {"status": STATUS_NAMES.get(s.status), "reason": s.reason,
-                             "step_index": s.step_index,
+                             "run_id": s.run_id, "step_index": s.step_index,
                              "time": s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec}
     if not out:
         print(f"biped-ros: no status within {args.timeout:g} s on ROS_DOMAIN_ID="
@@ -168,16 +276,23 @@ def cmd_status(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    import rclpy
+    import math
 
     from biped_bringup.replay import Replayer
-    rclpy.init()
+    from biped_core.errors import BipedError, InputError
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        raise InputError(f"--rate must be a finite number >= 0 (0: as fast as possible), "
+                         f"got {args.rate}")
+    _init_rclpy()
     node = Replayer(args.log)
     if args.wait:
         node.wait_for_subscribers(list(node.publishers_), args.wait)
     n = node.run(args.rate)
     time.sleep(0.5)              # let reliable deliveries finish before the process exits
-    print(f"replayed {n} messages from {args.log}")
+    _say(f"replayed {n} messages from {args.log}")
+    if not node.log.complete:
+        raise BipedError(f"the log {args.log} is damaged: {node.log.damage}; replayed the "
+                         f"{n} messages before it")
     return 0
 
 
@@ -210,16 +325,40 @@ def ros_bench(scenario: Path | None = None, runs: int = 3) -> dict:
 
     def median(key: str) -> float:
         return statistics.median(st[key] for st in all_stats)
+    floor = roundtrip_floor(domain)
     return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
+            "ros_roundtrip_floor_us": floor,
+            "ros_tick_over_floor": median("ros_tick_us") / floor,
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in all_stats],
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_ticks": all_stats[0]["ticks"]}
 
 
+def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3) -> float:
+    """ros_roundtrip_floor_us: the median round trip of a bare rclpy ping-pong between two
+    processes with the lockstep QoS (``pingpong``), the median of ``runs`` runs [us]."""
+    import statistics
+    import subprocess
+
+    from biped_bringup.launcher import ros_env
+    env = ros_env(domain)
+    echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.pingpong", "echo"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = [float(subprocess.run([sys.executable, "-m", "biped_bringup.pingpong", "ping",
+                                     str(exchanges)], env=env, capture_output=True,
+                                    text=True, timeout=300, check=True).stdout)
+               for _ in range(runs)]
+    finally:
+        echo.terminate()
+        echo.wait(10)
+    return statistics.median(out)
+
+
 def cmd_bench(args) -> int:
     from biped_core import bench
-    from biped_core.analysis import jsonable
+    from biped_core.serialize import plain as jsonable
     from biped_core.library import load_library
     from biped_core.params import load_params
     extra = {"ros": ros_bench}
@@ -235,7 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("launch", help="start the nodes and the recorder (and run a scenario)")
     p.add_argument("--scenario", help="scenario YAML (default: walk until Ctrl-C)")
     p.add_argument("--out", help="output folder (default runs/<timestamp>)")
-    p.add_argument("--domain-id", type=int)
+    p.add_argument("--domain-id", type=int, help="ROS domain (default: this shell's "
+                   "ROS_DOMAIN_ID, or else a free one, printed)")
     p.add_argument("--report", action="store_true", help="build the report from the log")
     p.add_argument("--no-record", action="store_true")
     p.set_defaults(func=cmd_launch)
@@ -273,8 +413,17 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except BipedError as exc:
-        print(f"biped-ros: error: {exc}", file=sys.stderr)
+        _say(f"biped-ros: error: {exc}", err=True)
         return 2
+    except KeyboardInterrupt:
+        _say("biped-ros: interrupted", err=True)
+        return 130
+    except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
+        if os.environ.get("BIPED_DEBUG"):
+            raise
+        _say(f"biped-ros: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows "
+             f"the traceback)", err=True)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,20 +1,30 @@
 """Starting the system without the ROS command line: the three nodes and the recorder as
 child processes on one ROS domain with localhost discovery, a client node that waits for
 them, runs a scenario through their services, and stops them all cleanly.
+
+Each node is started as ``ros2 run`` starts it: the executable ``lib/<package>/<name>`` of
+its package's install prefix, found through the ament index. The children never outlive
+the launcher: each asks the kernel for SIGTERM when its parent dies (PR_SET_PDEATHSIG),
+however the launcher ends.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import signal
 import subprocess
-import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_package_share_directory,
+)
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -30,12 +40,32 @@ from biped_interfaces.srv import (
     TransitionToGait,
 )
 
-NODES = {  # name -> (python module, package holding config/<name>.yaml)
-    T.SIM_NODE: ("biped_sim_node.node", "biped_sim_node"),
-    T.CONTROLLER_NODE: ("controller_node.node", "controller_node"),
-    T.MANAGER_NODE: ("gait_manager_node.node", "gait_manager_node"),
-    T.RECORDER_NODE: ("biped_bringup.recorder", "biped_bringup"),
+NODES = {  # name -> package (its lib/<package>/<name> and share/<package>/config/<name>.yaml)
+    T.SIM_NODE: "biped_sim_node",
+    T.CONTROLLER_NODE: "controller_node",
+    T.MANAGER_NODE: "gait_manager_node",
+    T.RECORDER_NODE: "biped_bringup",
 }
+HISTORY = 500           # the latest statuses and impacts a client keeps
+PR_SET_PDEATHSIG = 1
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, as ``ros2 run <package> <name>`` resolves it."""
+    try:
+        exe = Path(get_package_prefix(package)) / "lib" / package / name
+    except PackageNotFoundError:
+        raise BipedError(f"package {package!r} is not installed: the workspace is not built or "
+                         f"not sourced (make setup; . tools/env.sh)") from None
+    if not os.access(exe, os.X_OK):
+        raise BipedError(f"no executable {exe}: rebuild the workspace (make setup)")
+    return exe
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the launcher dies, however it dies."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 STATUS_NAMES = {v: k for k, v in vars(SimStatus).items() if k.isupper() and isinstance(v, int)}
 
 
@@ -80,22 +110,32 @@ class System:
         env = ros_env(self.domain_id)
         names = [n for n in NODES if self.record or n != T.RECORDER_NODE]
         for name in names:
-            module, pkg = NODES[name]
+            pkg = NODES[name]
             cfg = Path(get_package_share_directory(pkg)) / "config" / f"{name}.yaml"
             params = dict(self.overrides.get(name, {}))
             if name == T.RECORDER_NODE:
                 params["output"] = str(self.log_path.resolve())
-            cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(cfg),
+            cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
                    *_param_args(params)]
-            log = open(self.out_dir / "logs" / f"{name}.log", "wb")
-            # A session of its own: Ctrl-C in the terminal reaches the launcher only, which
-            # then stops the children in order (the recorder last, so it sees everything).
-            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
-                                                stderr=subprocess.STDOUT,
-                                                start_new_session=True)
+            with open(self.out_dir / "logs" / f"{name}.log", "wb") as log:
+                # A session of its own: Ctrl-C in the terminal reaches the launcher only,
+                # which then stops the children in order (the recorder last, so it sees
+                # everything).
+                self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+                                                    stderr=subprocess.STDOUT,
+                                                    start_new_session=True,
+                                                    preexec_fn=_die_with_parent)
 
     def dead(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def death(self, name: str, code: int, when: str = "") -> str:
+        """One paragraph on a child that ended: how, and the end of its log."""
+        how = f"exited with status {code}" if code >= 0 else \
+            f"was killed by {signal.Signals(-code).name}"
+        tail = self.log_tail(name)
+        return f"{name} {how}{when} (log: {self.out_dir / 'logs' / (name + '.log')})" + \
+            (f":\n{tail}" if tail.strip() else "")
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         try:
@@ -104,8 +144,9 @@ class System:
             return ""
         return "\n".join(text.splitlines()[-lines:])
 
-    def stop(self, timeout: float = 15.0) -> None:
-        """SIGINT to the nodes, then to the recorder; SIGKILL whatever does not exit."""
+    def stop(self, timeout: float = 15.0) -> dict[str, int]:
+        """SIGINT to the nodes, then to the recorder; SIGKILL whatever does not exit.
+        Returns the exit status of each child that did not stop cleanly (0)."""
         order = [n for n in self.procs if n != T.RECORDER_NODE] + \
             [n for n in self.procs if n == T.RECORDER_NODE]
         for group in (order[:-1] if self.record else order, order[-1:] if self.record else []):
@@ -120,6 +161,7 @@ class System:
                 except subprocess.TimeoutExpired:
                     p.kill()
                     p.wait()
+        return {n: p.returncode for n, p in self.procs.items() if p.returncode != 0}
 
     def __enter__(self) -> "System":
         self.start()
@@ -145,18 +187,26 @@ class Client(Node):
         }
         self.sim_status = None
         self.gait_status = None
-        self.impacts: list = []
+        self.received = 0                   # status messages of either kind
+        self.impacts: deque = deque(maxlen=HISTORY)
+        self.status_history: deque = deque(maxlen=HISTORY)
+        self.violations: deque = deque(maxlen=HISTORY)
+        self.faults: deque = deque(maxlen=HISTORY)
         self.create_subscription(T.SIM_STATUS.msg_class, T.SIM_STATUS.name, self._on_sim,
                                  T.SIM_STATUS.qos)
         self.create_subscription(T.GAIT_STATUS.msg_class, T.GAIT_STATUS.name, self._on_gait,
                                  T.GAIT_STATUS.qos)
-        self.create_subscription(T.IMPACT.msg_class, T.IMPACT.name, self.impacts.append,
-                                 T.IMPACT.qos)
-        self.status_history: list = []
+        self.create_subscription(T.IMPACT.msg_class, T.IMPACT.name,
+                                 lambda m: self.impacts.append(m), T.IMPACT.qos)
+        self.create_subscription(T.FAULT.msg_class, T.FAULT.name,
+                                 lambda m: self.faults.append(m), T.FAULT.qos)
 
     def _on_sim(self, msg) -> None:
         self.sim_status = msg
+        self.received += 1
         self.status_history.append(msg)
+        if msg.status == SimStatus.CONSTRAINT_VIOLATED:
+            self.violations.append(msg)
 
     def run_status(self, run_id: int):
         """The latest SimStatus of run ``run_id`` (None before its first)."""
@@ -164,6 +214,7 @@ class Client(Node):
 
     def _on_gait(self, msg) -> None:
         self.gait_status = msg
+        self.received += 1
 
     def call(self, name: str, request, timeout: float = 10.0):
         client = self.clients_[name]
@@ -190,7 +241,7 @@ class Client(Node):
                 return
             if system is not None and system.dead():
                 name, code = next(iter(system.dead().items()))
-                raise BipedError(f"{name} exited with status {code}:\n{system.log_tail(name)}")
+                raise BipedError(system.death(name, code, " while starting"))
             if time.monotonic() > deadline:
                 raise BipedError(f"the system did not come up within {timeout:g} s; missing: "
                                  f"{', '.join(missing)}")
@@ -232,7 +283,7 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
     while True:
         rclpy.spin_once(client, timeout_sec=0.05)
         st = client.run_status(run)
-        mine = [m for m in client.impacts[-3:] if m.run_id == run]
+        mine = [m for m in list(client.impacts)[-3:] if m.run_id == run]
         if mine and mine[-1].step_index != last_step:
             last_step = mine[-1].step_index
             deadline = time.monotonic() + timeout_per_step
@@ -250,14 +301,12 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
             break
         if system.dead():
             name, code = next(iter(system.dead().items()))
-            raise BipedError(f"{name} exited with status {code} during the run:\n"
-                             f"{system.log_tail(name)}")
+            raise BipedError(system.death(name, code, " during the run"))
         if time.monotonic() > deadline:
             raise BipedError(f"no progress for {timeout_per_step:g} s after step {last_step}")
     wall = time.monotonic() - t0
     end = st
-    violations = [m.reason for m in client.status_history
-                  if m.run_id == run and m.status == SimStatus.CONSTRAINT_VIOLATED]
+    violations = [m.reason for m in client.violations if m.run_id == run]
     result = {"status": STATUS_NAMES.get(end.status, str(end.status)), "reason": end.reason,
               "run_id": run, "steps": int(end.step_index), "wall_seconds": wall,
               "sim_seconds": T.stamp_ns(end.header.stamp) * 1e-9, "calls": calls_done,

@@ -1,6 +1,14 @@
-"""How every node of the system is run: init, spin, and a clean exit on Ctrl-C or SIGTERM."""
+"""How every node of the system is run: init, spin, and a clean stop on any signal.
+
+A node stops cleanly on SIGINT, SIGTERM and SIGHUP alike: the signal raises
+KeyboardInterrupt in the spinning thread, the node's ``close()`` runs with the ROS context
+still alive (the recorder finishes its file there), and the process exits 0 without a
+traceback. A configuration error exits 2 with one line; an unexpected exception exits 1
+with one line naming it (the launcher reports the node and its status).
+"""
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import sys
@@ -13,12 +21,52 @@ from rclpy.signals import SignalHandlerOptions
 
 from biped_core.errors import BipedError
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+COLD_PERIOD = 0.02      # [s] how often the lockstep loop also serves the node's other entities
+HEARTBEAT = 0.1         # [s] a node wakes at least this often, so that a signal is seen
+
 
 def _interrupt(_signum, _frame):
     raise KeyboardInterrupt
 
 
-COLD_PERIOD = 0.005     # [s] how often the lockstep loop also serves the node's other entities
+def install_stop_handlers() -> None:
+    """SIGINT, SIGTERM and SIGHUP all raise KeyboardInterrupt: one clean way to stop."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _interrupt)
+
+
+def guarded(callback: Callable, what: str, logger) -> Callable:
+    """``callback`` that logs and drops whatever one message makes it raise, so that no
+    single message ends or wedges a node."""
+    @functools.wraps(callback)
+    def run(*args):
+        try:
+            return callback(*args)
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:            # noqa: BLE001 - a bad message, not a bad node
+            logger.error(f"dropped a message on {what}: {type(exc).__name__}: {exc}")
+    return run
+
+
+def answering(callback: Callable, name: str, logger) -> Callable:
+    """A service callback that always answers: an unexpected exception becomes a refusal
+    (``success`` or ``accepted`` false) with the reason, and changes nothing more."""
+    @functools.wraps(callback)
+    def run(req, resp):
+        try:
+            return callback(req, resp)
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:            # noqa: BLE001 - every request gets an answer
+            logger.error(f"{name}: request refused: {type(exc).__name__}: {exc}")
+            for field in ("success", "accepted"):
+                if hasattr(resp, field):
+                    setattr(resp, field, False)
+            resp.message = f"refused: {type(exc).__name__}: {exc}"
+            return resp
+    return run
 
 
 def lockstep_node(name: str) -> "rclpy.node.Node":
@@ -27,8 +75,11 @@ def lockstep_node(name: str) -> "rclpy.node.Node":
     wait set holds little more than those subscriptions."""
     from rclpy.node import Node
     hot = Node(name, start_parameter_services=False, enable_rosout=False)
-    for waitable in list(hot.waitables):
+    dropped = list(hot.waitables)
+    for waitable in dropped:
         hot.remove_waitable(waitable)
+    for pub in hot.publishers:                 # destroy_node would remove them once more
+        pub.event_handlers = [h for h in pub.event_handlers if h not in dropped]
     return hot
 
 
@@ -46,36 +97,35 @@ def spin_lockstep(hot, node) -> None:
     slow.add_node(node)
     context = node.context
     next_slow = 0.0
-    while context.ok():
-        fast.spin_once(timeout_sec=COLD_PERIOD)
-        now = time.monotonic()
-        if now >= next_slow:
-            slow.spin_once(timeout_sec=0.0)
-            next_slow = now + COLD_PERIOD
+    try:
+        while context.ok():
+            fast.spin_once(timeout_sec=COLD_PERIOD)
+            now = time.monotonic()
+            if now >= next_slow:
+                slow.spin_once(timeout_sec=0.0)
+                next_slow = now + COLD_PERIOD
+    finally:
+        # Release the executors while the context lives: collected after shutdown, they
+        # would complain on stderr.
+        fast.shutdown(timeout_sec=0.1)
+        slow.shutdown(timeout_sec=0.1)
 
 
-def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
-             keep_context_on_signal: bool = False) -> None:
-    """Create the node, spin it until shutdown, then call its ``close()`` if it has one.
+def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> None:
+    """Create the node, spin it until a stop signal, then call its ``close()`` if it has one.
 
-    rclpy turns SIGINT and SIGTERM into a context shutdown; ``close`` runs either way. With
-    ``keep_context_on_signal`` the signals raise KeyboardInterrupt instead, so ``close``
-    still has a live context (the recorder drains its readers there); the node must wake
-    up periodically (a timer) for the signal to be seen. A configuration error exits with
-    status 2 and one line on stderr.
-    """
-    if keep_context_on_signal:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        signal.signal(signal.SIGINT, _interrupt)
-        signal.signal(signal.SIGTERM, _interrupt)
-    else:
-        rclpy.init(args=args)
+    The node wakes at least every ``HEARTBEAT`` so that the signal is seen. Exit status: 0
+    after a signal, 2 with one line on a configuration error, 1 with one line on anything
+    else (a node that crashed)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    install_stop_handlers()
     node = None
     code = 0
     profile = os.environ.get("BIPED_PROFILE_DIR")
     profiler = None
     try:
         node = factory()
+        node.create_timer(HEARTBEAT, lambda: None)
         if profile:                     # developer aid: a cProfile dump per node
             import cProfile
             profiler = cProfile.Profile()
@@ -90,7 +140,13 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
     except BipedError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         code = 2
+    except Exception as exc:            # noqa: BLE001 - one line, not a traceback
+        print(f"{name}: stopped by an unexpected error: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        code = 1
     finally:
+        for sig in STOP_SIGNALS:        # a second signal during close() is not an error
+            signal.signal(sig, signal.SIG_IGN)
         if profiler is not None:
             profiler.disable()
             profiler.dump_stats(os.path.join(profile, f"{name}.prof"))
@@ -103,5 +159,4 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None,
                 hot.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    sys.exit(code)

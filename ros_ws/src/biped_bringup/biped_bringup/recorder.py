@@ -128,14 +128,18 @@ class RecorderNode(Node):
         if not out:
             raise BipedError("parameter 'output' (the MCAP file) is required")
         self.path = Path(out)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.stream = open(self.path, "wb")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.stream = open(self.path, "wb")
+        except OSError as exc:
+            raise BipedError(f"cannot write the log {self.path}: {exc.strerror}") from None
         self.writer = Writer(self.stream, chunk_size=chunk_kb * 1024,
                              compression=CompressionType.ZSTD)
         self.writer.start(profile="ros2", library="biped_bringup recorder")
         self.channels: dict[str, int] = {}
         self.sequence: dict[str, int] = {}
         self.count = 0
+        self.dropped: dict[str, int] = {}
         self.closed = False
         # The readers live on a second node that no executor spins: a timer drains them
         # DRAIN_HZ times a second. At 1 kHz lockstep, waking the executor for every message
@@ -167,8 +171,20 @@ class RecorderNode(Node):
         return cid
 
     def _write(self, topic: T.Topic, data: bytes) -> None:
+        """Log one message at its stamp; a message whose stamp cannot be a log time (a
+        negative or truncated stamp) is counted, reported and left out."""
+        try:
+            t = header_stamp_ns(data)
+            if not 0 <= t < 2 ** 63:
+                raise ValueError(f"stamp {t} ns is not a valid log time")
+        except (struct.error, ValueError, IndexError) as exc:
+            n = self.dropped.get(topic.name, 0)
+            self.dropped[topic.name] = n + 1
+            if n == 0:
+                self.get_logger().warning(f"left a message on {topic.name} out of the log "
+                                          f"({exc}); further ones are counted")
+            return
         cid = self._channel(topic)
-        t = header_stamp_ns(data)
         self.sequence[topic.name] += 1
         self.writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data,
                                 sequence=self.sequence[topic.name])
@@ -205,11 +221,14 @@ class RecorderNode(Node):
         os.fsync(self.stream.fileno())
         self.stream.close()
         # The ROS context may already be shut down (SIGTERM): report on stderr.
-        print(f"biped_recorder: wrote {self.count} messages to {self.path}", file=sys.stderr)
+        left_out = "".join(f"; left out {n} on {t} (invalid stamps)"
+                           for t, n in self.dropped.items())
+        print(f"biped_recorder: wrote {self.count} messages to {self.path}{left_out}",
+              file=sys.stderr)
 
 
 def main(args=None) -> None:
-    run_node(RecorderNode, "biped_recorder", args, keep_context_on_signal=True)
+    run_node(RecorderNode, "biped_recorder", args)
 
 
 if __name__ == "__main__":

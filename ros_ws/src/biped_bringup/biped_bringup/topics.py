@@ -6,7 +6,6 @@ here too; no formula does.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,11 +77,20 @@ def publisher(node, topic: Topic, lean: bool = False):
     return node.create_publisher(topic.msg_class, topic.name, topic.qos, **kw)
 
 
-def subscription(node, topic: Topic, callback, lean: bool = False):
-    """A subscription to ``topic`` with its QoS (``lean`` as for ``publisher``)."""
+def subscription(node, topic: Topic, callback, lean: bool = False, logger=None):
+    """A subscription to ``topic`` with its QoS (``lean`` as for ``publisher``). A message
+    whose callback raises is logged and dropped (``nodeutil.guarded``)."""
+    from biped_bringup.nodeutil import guarded
     kw = {"event_callbacks": SubscriptionEventCallbacks(use_default_callbacks=False)} \
         if lean else {}
-    return node.create_subscription(topic.msg_class, topic.name, callback, topic.qos, **kw)
+    cb = guarded(callback, topic.name, logger or node.get_logger())
+    return node.create_subscription(topic.msg_class, topic.name, cb, topic.qos, **kw)
+
+
+def service(node, srv_type, name: str, callback):
+    """A service whose every request gets an answer (``nodeutil.answering``)."""
+    from biped_bringup.nodeutil import answering
+    return node.create_service(srv_type, name, answering(callback, name, node.get_logger()))
 
 
 def to_stamp(t: float) -> Time:
@@ -101,7 +109,8 @@ def state_vector(msg) -> np.ndarray:
 
 
 def finite(values) -> bool:
-    return all(math.isfinite(v) for v in values)
+    """Every value a finite number (a message's array or a numpy vector)."""
+    return bool(np.isfinite(np.asarray(values, dtype=float)).all())
 
 
 def plan_to_msg(plan: StepPlan, msg) -> None:

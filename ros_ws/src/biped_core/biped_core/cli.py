@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from .errors import BipedError
 from .library import DEFAULT_LIBRARY_FILE, load_library, save_library
 from .modes import SimMode
 from .params import load_params
-from .paths import paper_experiment
+from .paths import output_dir, output_file, paper_experiment
 from .serialize import plain
 
 
@@ -38,6 +39,18 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def _load(args):
     return load_params(args.params), load_library(args.library)
+
+
+MAX_STEPS = 10000          # steps one command walks at most (about an hour of walking)
+MAX_SAMPLES = 10000        # starts per size of a robustness map at most
+
+
+def _count(value: int | None, what: str, high: int, allow_none: bool = False) -> None:
+    """A count given on the command line lies in [1, high], or BipedError says so."""
+    if value is None and allow_none:
+        return
+    if value is None or not 1 <= value <= high:
+        raise BipedError(f"{what} must be an integer in [1, {high}], got {value}")
 
 
 def _verdict_line(d: dict) -> str:
@@ -81,10 +94,10 @@ def cmd_gait_design(args) -> None:
     starts = [lib.gait(n).x_star for n in names]
     spec = GaitSpec.from_params(params, args.step_length, lib.gait(names[0]).step_duration,
                                 args.speed, args.torque_bound)
+    out = output_file(args.out or args.library or DEFAULT_LIBRARY_FILE, "library file")
     say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
     gait = design_library_gait(params, args.name, spec, starts, names, say=say)
     lib.gaits[args.name] = gait
-    out = args.out or args.library or DEFAULT_LIBRARY_FILE
     save_library(lib, out)
     _emit({"name": gait.name, "library": str(out), "step_length": gait.step_length,
            "speed": gait.speed, "step_duration": gait.step_duration,
@@ -100,9 +113,9 @@ def cmd_library_build(args) -> None:
     from .paths import LIBRARY_SPEC_FILE, read_yaml
     params = load_params(args.params)
     spec = read_yaml(args.spec or LIBRARY_SPEC_FILE, "library spec")
+    out = output_file(args.out or DEFAULT_LIBRARY_FILE, "library file")
     say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
     lib = build_library(params, spec, progress=say, transitions=not args.no_transitions)
-    out = Path(args.out or DEFAULT_LIBRARY_FILE)
     save_library(lib, out)
     _emit({"library": str(out), "gaits": lib.names(),
            "transitions": [f"{a}->{b}" for a, b in lib.transitions]}, args.json)
@@ -136,8 +149,7 @@ def _parse_state(text: str | None):
 
 def cmd_simulate(args) -> None:
     params, lib = _load(args)
-    if args.steps < 1:
-        raise BipedError("--steps must be at least 1")
+    _count(args.steps, "--steps", MAX_STEPS)
     data, _ = experiments.perturbation_experiment(
         params, lib, args.gait, args.perturb_velocity, args.policy, args.steps,
         perturb_all=args.perturb_all, mode=args.mode, x0=_parse_state(args.state),
@@ -156,6 +168,7 @@ def cmd_simulate(args) -> None:
 
 def cmd_demo(args) -> None:
     params, lib = _load(args)
+    _count(args.steps, "--steps", MAX_STEPS)
     for name in args.gaits:
         data, _ = experiments.perturbation_experiment(params, lib, name, args.perturb_velocity,
                                                       args.policy, args.steps, mode=args.mode)
@@ -193,6 +206,7 @@ def cmd_transition_design(args) -> None:
 
 def cmd_transition_simulate(args) -> None:
     params, lib = _load(args)
+    _count(args.steps, "--steps", MAX_STEPS, allow_none=True)
     data, _ = experiments.transition_experiment(params, lib, args.source, args.target,
                                                 baseline=args.baseline, mode=args.mode,
                                                 steps_after=args.steps,
@@ -201,7 +215,6 @@ def cmd_transition_simulate(args) -> None:
 
 
 def cmd_reproduce(args) -> None:
-    from .paths import output_dir
     from .reproduce import find_block, replace_block, reproduce
     params, lib = _load(args)
     if args.readme:
@@ -217,31 +230,38 @@ def cmd_reproduce(args) -> None:
 
 
 def cmd_report(args) -> None:
+    from .paths import output_dir
     from .report import build_report, format_table
-    summary = build_report(args.log, args.out, load_params(args.params))
+    params = load_params(args.params)
+    out = output_dir(args.out, "report folder")
+    summary = build_report(args.log, out, params)
     if args.json:
         print(json.dumps(plain({k: v for k, v in summary.items()
                                             if k != "steps_table"}), indent=2))
     else:
         print(format_table(summary["steps_table"]))
-        if not summary["complete"]:
-            print("note: the log was cut short; read up to its last complete chunk")
         print(f"report in {args.out}/")
+    if not summary["complete"]:
+        raise BipedError(f"the log {args.log} is damaged: {summary['damage']}; the report "
+                         f"covers the {sum(summary['message_counts'].values())} messages "
+                         f"before it")
 
 
 def cmd_robustness(args) -> None:
     params, lib = _load(args)
-    if args.samples < 1 or any(s <= 0 for s in args.sizes):
-        raise BipedError("--samples must be >= 1 and every --sizes value > 0")
+    _count(args.samples, "--samples", MAX_SAMPLES)
+    _count(args.steps, "--steps", MAX_STEPS)
+    if any(not 0 < s <= experiments.MAX_PERTURBATION for s in args.sizes):
+        raise BipedError(f"every --sizes value must lie in (0, "
+                         f"{experiments.MAX_PERTURBATION:g}] rad/s")
     from .scheduler import check_policy
     for policy in args.policy:
         check_policy(policy, list(lib.gait(args.gait).gains))
+    out = output_dir(args.out, "robustness folder") if args.out else None
     maps = robustness.robustness_maps(params, lib, [args.gait], args.policy, tuple(args.sizes),
                                       args.samples, args.seed, args.steps, args.all_velocities)
     data = {"gait": args.gait, "seed": args.seed, "maps": maps}
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         (out / "robustness.json").write_text(json.dumps(plain(data), indent=2))
         robustness.plot_robustness(maps, out / "robustness.png", params.feedback.convergence_tol)
         data["plot"] = str(out / "robustness.png")
@@ -392,6 +412,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("biped: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
+        if os.environ.get("BIPED_DEBUG"):
+            raise
+        print(f"biped: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows the "
+              f"traceback)", file=sys.stderr)
+        return 1
     return 0
 
 

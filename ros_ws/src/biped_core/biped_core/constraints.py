@@ -22,6 +22,7 @@ violation reads "step 2: normal force -25.8 N <= 0".
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,7 @@ class Constraint:
     meaning: str
 
     def met(self, value: float, limit: float) -> bool:
-        if not np.isfinite(value):
+        if not math.isfinite(value):
             return False
         return value > limit if self.lower else value <= limit
 
@@ -121,9 +122,11 @@ class Margin:
 # ---- the quantities, over one sample or a whole step --------------------------------------
 def contact_values(grf: np.ndarray) -> tuple[float, float]:
     """(lowest normal force, highest friction ratio) over rows [F_x, F_y, F_z] of contact
-    forces. The friction ratio |F_t| / F_n is taken where the foot presses (F_n > 0);
-    where it does not, the normal-force constraint is the one broken."""
-    grf = np.atleast_2d(grf)
+    forces (or one such row). The friction ratio |F_t| / F_n is taken where the foot
+    presses (F_n > 0); where it does not, the normal-force constraint is the one broken."""
+    if grf.ndim == 1:                                   # one tick: plain floats
+        fx, fy, fn = float(grf[0]), float(grf[1]), float(grf[2])
+        return fn, (math.hypot(fx, fy) / fn if fn > 0 else math.inf)
     fn = grf[:, 2]
     pressing = fn > 0
     ratio = (np.hypot(grf[pressing, 0], grf[pressing, 1]) / fn[pressing]).max() \
@@ -132,9 +135,8 @@ def contact_values(grf: np.ndarray) -> tuple[float, float]:
 
 
 def torque_value(u: np.ndarray) -> float:
-    """The largest |u_i| over the rows of ``u`` [N m]."""
-    u = np.atleast_2d(u)
-    return float(np.abs(u).max()) if u.size else 0.0
+    """The largest |u_i| over the rows of ``u`` (or over one torque vector) [N m]."""
+    return float(np.abs(u).max()) if np.size(u) else 0.0
 
 
 def theta_dot_values(x: np.ndarray) -> np.ndarray:
@@ -184,7 +186,11 @@ def margins(values: dict[str, float], limits: PhysicalLimits) -> list[Margin]:
 
 def violations(values: dict[str, float], limits: PhysicalLimits) -> list[Margin]:
     """The margins of ``values`` that break their constraint."""
-    return [m for m in margins(values, limits) if not m.met]
+    out = []
+    for name, c in CONSTRAINTS.items():
+        if name in values and not c.met(values[name], lim := limits.limit(name)):
+            out.append(Margin(name, float(values[name]), lim))
+    return out
 
 
 def tick_values(grf: np.ndarray, u: np.ndarray) -> dict[str, float]:

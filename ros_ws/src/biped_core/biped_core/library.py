@@ -123,6 +123,13 @@ def _matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
     return arr
 
 
+def _positive(sec: dict, key: str, where: str) -> float:
+    val = number_field(sec, key, where)
+    if val <= 0:
+        raise ConfigError(f"{where}.{key}: expected a positive number, got {val!r}")
+    return val
+
+
 def _require(sec: dict, key: str, where: str) -> Any:
     if not isinstance(sec, dict) or key not in sec:
         raise ConfigError(f"{where}: missing field '{key}'")
@@ -154,10 +161,10 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
         x_star=_vector(_require(comp, "x_star", cw), NX, f"{cw}.x_star"),
         x_plus=_vector(_require(comp, "x_plus", cw), NX, f"{cw}.x_plus"),
         residual=number_field(comp, "residual", cw),
-        step_length=number_field(comp, "step_length", cw),
+        step_length=_positive(comp, "step_length", cw),
         step_width=number_field(comp, "step_width", cw),
-        step_duration=number_field(comp, "step_duration", cw),
-        speed=number_field(comp, "speed", cw),
+        step_duration=_positive(comp, "step_duration", cw),
+        speed=_positive(comp, "speed", cw),
         published=published,
         eigenvalues_open_loop=list(comp.get("eigenvalues_open_loop") or []),
         gains=gains,
@@ -190,6 +197,14 @@ def parse_library(doc: Any, path: str = "<library>") -> GaitLibrary:
         transitions[(src, dst)] = TransitionParams(
             src, dst, _vector(_require(t, "xi", where), NU, f"{where}.xi"),
             {k: v for k, v in t.items() if k not in ("from", "to", "xi")})
+    counts = doc.get("counts")
+    if counts is not None:
+        # Written first, checked last: a file cut short (or edited by hand) says so.
+        have = {"gaits": len(gaits), "transitions": len(transitions)}
+        if not isinstance(counts, dict) or any(counts.get(k) != v for k, v in have.items()):
+            raise ConfigError(f"gait library {path}: holds {have['gaits']} gaits and "
+                              f"{have['transitions']} transitions but says {counts}: the file "
+                              f"is incomplete (cut short?) or inconsistent")
     return GaitLibrary(gaits, transitions, str(doc.get("notes", "")), path)
 
 
@@ -227,15 +242,21 @@ def library_document(lib: GaitLibrary) -> dict:
         gaits[name] = entry
     transitions = [{"from": t.source, "to": t.target, "xi": t.xi, **t.info}
                    for t in lib.transitions.values()]
-    return plain({"format": FORMAT, "version": VERSION, "notes": lib.notes,
-                   "gaits": gaits, "transitions": transitions}, nonfinite_as_none=False)
+    return plain({"format": FORMAT, "version": VERSION,
+                  "counts": {"gaits": len(gaits), "transitions": len(transitions)},
+                  "notes": lib.notes, "gaits": gaits, "transitions": transitions},
+                 nonfinite_as_none=False)
 
 
 def save_library(lib: GaitLibrary, path: str | Path) -> None:
     """Write the library (atomically: a partial file never replaces a good one)."""
     p = Path(path)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text("# Gait library: built by `biped library build`; see README.\n"
-                   + yaml.safe_dump(library_document(lib), sort_keys=False, width=100,
-                                    default_flow_style=None))
-    tmp.replace(p)
+    text = ("# Gait library: built by `biped library build`; see README.\n"
+            + yaml.safe_dump(library_document(lib), sort_keys=False, width=100,
+                             default_flow_style=None))
+    try:
+        tmp.write_text(text)
+        tmp.replace(p)
+    except OSError as exc:
+        raise ConfigError(f"cannot write the gait library {p}: {exc.strerror}") from None

@@ -1,8 +1,11 @@
-"""Reading a run's MCAP log without ROS (mcap + mcap_ros2), also when it was cut short.
+"""Reading a run's MCAP log without ROS (mcap + mcap_ros2), also when it is damaged.
 
-A log written by the recorder has a summary section and indexes; a log whose recorder was
-killed has neither and may end inside a record. ``read_log`` reads an intact file through
-its index and a truncated one sequentially, up to its last complete chunk.
+A log written by the recorder ends with a summary section and a footer. A log whose
+recorder was killed has neither and may end inside a record; a log damaged on disk may
+have a chunk whose checksum no longer matches. ``read_log`` reads the file in order,
+checks every chunk's CRC, and keeps what precedes the first damage: the result says
+whether the log is complete, and if not, what was lost and where (``damage``). A file that
+holds nothing readable raises BipedError with one line saying why.
 """
 from __future__ import annotations
 
@@ -27,8 +30,9 @@ class Log:
     path: str
     messages: list[LogMessage]
     channels: dict[str, dict] = field(default_factory=dict)   # topic -> {schema, metadata...}
-    complete: bool = True                                      # False: cut short
+    complete: bool = True                                      # False: cut short or damaged
     profile: str = ""
+    damage: str = ""        # what was lost, when not complete
 
     def topic(self, name: str) -> list[LogMessage]:
         return [m for m in self.messages if m.topic == name]
@@ -40,52 +44,85 @@ class Log:
         return dict(c)
 
 
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def read_log(path: str | Path, decode: bool = True) -> Log:
-    """All messages of a log in log-time order, decoded with their ros2msg schemas."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Header, Message, Schema
+    """All readable messages of a log in log-time order, decoded with their schemas."""
+    from mcap.records import Channel, DataEnd, Footer, Header, Message, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
 
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise BipedError(f"{p} is a folder, not an MCAP log file")
+    if not p.exists():
         raise BipedError(f"no such log file: {p}")
+    try:
+        size = p.stat().st_size
+        f = open(p, "rb")
+    except OSError as exc:
+        raise BipedError(f"cannot read the log {p}: {exc.strerror}") from None
+    if size == 0:
+        f.close()
+        raise BipedError(f"{p} is empty: not an MCAP log")
     factory = DecoderFactory()
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     decoders: dict[int, object] = {}
     out: list[LogMessage] = []
-    complete = True
+    damage = ""
+    undecodable = 0
     profile = ""
-    with open(p, "rb") as f:
-        reader = StreamReader(f, skip_magic=False)
+    footer = in_summary = False
+    with f:
+        reader = StreamReader(f, skip_magic=False, validate_crcs=True)
         try:
             for rec in reader.records:
-                if isinstance(rec, Header):
+                if isinstance(rec, Footer):
+                    footer = True
+                elif isinstance(rec, DataEnd):
+                    in_summary = True          # the summary repeats what was read already
+                elif in_summary:
+                    continue
+                elif isinstance(rec, Header):
                     profile = rec.profile
                 elif isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
                 elif isinstance(rec, Message):
-                    ch = channels[rec.channel_id]
+                    ch = channels.get(rec.channel_id)
+                    if ch is None:
+                        raise ValueError(f"a message of unknown channel {rec.channel_id}")
                     sc = schemas.get(ch.schema_id)
                     msg = None
                     if decode:
                         dec = decoders.get(ch.id)
                         if dec is None:
                             dec = decoders[ch.id] = factory.decoder_for(ch.message_encoding, sc)
-                        msg = dec(rec.data) if dec else None
+                        try:
+                            msg = dec(rec.data) if dec else None
+                        except Exception:         # noqa: BLE001 - a damaged payload
+                            undecodable += 1
+                            continue
                     out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
                                           rec.data, msg))
-        except (McapError, EOFError, ValueError, KeyError, OSError) as exc:
-            complete = False
-            if not out and not channels:
-                raise BipedError(f"{p} is not a readable MCAP log: {exc}") from None
+        except Exception as exc:                  # noqa: BLE001 - any damage ends the read
+            where = f.tell() if not f.closed else size
+            damage = f"unreadable from about byte {where} of {size} ({_describe(exc)})"
+        if not damage and not footer:
+            damage = f"ends after {size} bytes without its summary and footer (cut short)"
+    if undecodable:
+        damage = (damage + "; " if damage else "") + f"{undecodable} message(s) not decodable"
+    if not out and not channels:
+        raise BipedError(f"{p} is not a readable MCAP log: {damage or 'no records'}")
     out.sort(key=lambda m: m.log_time)      # stable: keeps arrival order at equal times
     info = {ch.topic: {"schema": schemas[ch.schema_id].name if ch.schema_id in schemas else "",
                        "schema_encoding": schemas[ch.schema_id].encoding
                        if ch.schema_id in schemas else "",
                        "message_encoding": ch.message_encoding, "metadata": dict(ch.metadata)}
             for ch in channels.values()}
-    return Log(str(p), out, info, complete, profile)
+    return Log(str(p), out, info, not damage, profile, damage)

@@ -52,9 +52,21 @@ def output_file(path: str | Path, what: str = "output file") -> Path:
 def read_yaml(path: str | Path, what: str) -> Any:
     """Parse a YAML file or raise ConfigError naming it."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"cannot read {what} {p}: it is a folder")
     try:
-        return yaml.safe_load(p.read_text())
+        return yaml.safe_load(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError(f"cannot read {what} {p}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {p}: not a text file (not UTF-8)") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{what} {p}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{what} {p}: not valid YAML: {yaml_problem(exc)}") from None
+
+
+def yaml_problem(exc) -> str:
+    """A YAML error in one line: what is wrong and where."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"{problem}{where}"

@@ -21,6 +21,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import RK45
+from scipy.integrate._ivp.common import norm
+from scipy.integrate._ivp.rk import RkDenseOutput, rk_step
+from scipy.optimize import brentq
 
 from . import constraints as C
 from .errors import InputError
@@ -28,7 +31,7 @@ from .events import EventCache, advance
 from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state
 from .modes import SimMode
 from .records import IMPACT, StepRecord, build_record
-from .settings import StepSettings
+from .settings import EVENT_XTOL, StepSettings
 
 
 @dataclass
@@ -55,6 +58,8 @@ class Plant:
         self.events = EventCache(model)
         self.configure(settings)
         self.rhs_evals = 0
+        self._K = np.empty((RK45.n_stages + 1, 2 * NQ))
+        self._g_cache = None
         self.time = 0.0                 # simulation time, monotonic across resets [s]
         self.step = 0
         self.stance = STANCE_RIGHT
@@ -70,6 +75,7 @@ class Plant:
         step time limit)."""
         self.settings = replace(settings, mode=SimMode.SAMPLED)
         self.dt = 1.0 / settings.control_rate
+        self._g_cache = None
 
     @property
     def step_time(self) -> float:
@@ -109,10 +115,12 @@ class Plant:
         self._us: list[np.ndarray] = []
         self._grf: list[np.ndarray] = []
         self._reported: set[str] = set()
+        self._g_cache = None
 
     def push(self, impulse_model) -> None:
         """An impulse on the torso (model axes) applied to the current state."""
         self.x = self.model.push(self.x, impulse_model)
+        self._g_cache = None
 
     # ---- one interval ----------------------------------------------------------------------
     def _rhs(self, u: np.ndarray):
@@ -124,23 +132,60 @@ class Plant:
             return np.concatenate((x[NQ:], pin.aba(ss, data, x[:NQ], x[NQ:], tau)))
         return rhs
 
-    def integrate_interval(self, x: np.ndarray, u: np.ndarray, t0: float):
+    def _event_values(self, x: np.ndarray) -> list[float]:
+        """The event functions at ``x`` (those at the end of the last interval, if it is)."""
+        if self._g_cache is not None and self._g_cache[0] is x:
+            return self._g_cache[1]
+        return [ev.g(x) for ev in self.events(self.settings)]
+
+    def integrate_interval(self, x: np.ndarray, u: np.ndarray, t0: float, f0=None, rhs=None):
         """Integrate the plant under constant torque u over [t0, t0 + dt].
 
         Returns (t_end, x_end, event name or None): the first of impact, theta_dot <= 0,
-        hip too low (and theta_stop if set), located on the dense output.
+        hip too low (and theta_stop if set), located on the dense output. ``f0`` is the
+        right-hand side at (t0, x) if the caller has it, ``rhs`` the right-hand side under u.
+
+        The interval is one step of scipy's RK45 (Dormand-Prince 5(4)) when that step meets
+        the tolerance, which it does at 1 kHz: the step is taken with scipy's own stage
+        function and tableau, without building a solver object (whose set-up costs more
+        than the step), and gives the solver's numbers bit for bit. Otherwise scipy's
+        adaptive RK45 integrates the interval.
         """
         events = self.events(self.settings)
         # A state already past an event (e.g. a fall at the previous tick) is not re-detected.
-        g_prev = [g if (g := ev.g(x)) > 0 else np.inf for ev in events]
+        g_prev = [g if g > 0 else np.inf for g in self._event_values(x)]
         t1 = t0 + self.dt
-        solver = RK45(self._rhs(u), t0, x, t1, rtol=self.settings.rtol,
-                      atol=self.settings.atol, first_step=t1 - t0)
-        hit = advance(solver, events, g_prev, None)
-        if hit is None:
-            return solver.t, solver.y.copy(), None
-        ev, te, xe = hit
-        return te, xe, ev.name
+        rhs = self._rhs(u) if rhs is None else rhs
+        h = t1 - t0                     # as RK45(first_step=t1 - t0) steps from t0 to t1
+        f0 = rhs(t0, x) if f0 is None else f0
+        K = self._K
+        y1, _ = rk_step(rhs, t0, x, f0, h, RK45.A, RK45.B, RK45.C, K)
+        st = self.settings
+        scale = st.atol + np.maximum(np.abs(x), np.abs(y1)) * st.rtol
+        error = norm(np.dot(K.T, RK45.E) * h / scale)
+        if not (error < 1 and t0 + h == t1):
+            solver = RK45(rhs, t0, x, t1, rtol=st.rtol, atol=st.atol, first_step=t1 - t0)
+            hit = advance(solver, events, g_prev, None)
+            self._g_cache = None
+            if hit is None:
+                return solver.t, solver.y.copy(), None
+            ev, te, xe = hit
+            return te, xe, ev.name
+        g_new = [ev.g(y1) for ev in events]
+        hits = [i for i, (a, b) in enumerate(zip(g_prev, g_new)) if a > 0.0 >= b]
+        if not hits:
+            self._g_cache = (y1, g_new)
+            return t1, y1, None
+        self._g_cache = None
+        dense = RkDenseOutput(t0, t1, x, K.T.dot(RK45.P))
+        best = None
+        for i in hits:
+            ev = events[i]
+            te = brentq(lambda s: ev.g(dense(s)), t0, t1, xtol=EVENT_XTOL,
+                        rtol=4 * np.finfo(float).eps)
+            if best is None or te < best[1]:
+                best = (ev, te)
+        return best[1], dense(best[1]), best[0].name
 
     # ---- one tick --------------------------------------------------------------------------
     def _new(self, values: dict[str, float]) -> list[C.Margin]:
@@ -154,17 +199,21 @@ class Plant:
         """Hold ``u`` for one tick; detect the impact, a fall or a broken constraint.
 
         InputError if ``u`` is not 6 finite numbers (the tick is not taken)."""
-        u = as_state(u, "torque command", NU)
+        u = np.asarray(u, dtype=float)
+        if u.shape != (NU,) or not np.isfinite(u).all():
+            u = as_state(u, "torque command", NU)       # or InputError saying what is wrong
         model, x0 = self.model, self.x
-        ddq = model.forward_dynamics(x0[:NQ], x0[NQ:], u)
-        grf = model.ground_reaction(x0[:NQ], x0[NQ:], ddq)
+        t0 = self._tick * self.dt
+        rhs = self._rhs(u)
+        f0 = rhs(t0, x0)                           # [dq, ddq] under u: eq. (2)
+        grf = model.ground_reaction(x0[:NQ], x0[NQ:], f0[NQ:])
         res = TickResult(violations=self._new(C.tick_values(grf, u)))
         self._ts.append(self.step_time)
         self._xs.append(x0.copy())
         self._us.append(u)
         self._grf.append(grf)
         try:
-            t_end, x_end, event = self.integrate_interval(x0, u, self._tick * self.dt)
+            t_end, x_end, event = self.integrate_interval(x0, u, t0, f0, rhs)
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             t_end, x_end, event = self.step_time, x0, f"integration failed: {exc}"
         self._tick += 1

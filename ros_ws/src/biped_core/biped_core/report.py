@@ -161,7 +161,8 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
         k = first_below([r["error_norm"] for r in after], tol, start=0)
         conv = after[k]["step"] if k is not None else None
     summary = {
-        "log": str(log_path), "complete": log.complete, "message_counts": log.counts(),
+        "log": str(log_path), "complete": log.complete, "damage": log.damage,
+        "message_counts": log.counts(),
         "steps": len(rows), "transition_steps": trans,
         "converged_at_step": conv, "convergence_tol": tol,
         "peak_torque": max((r["peak_torque"] for r in rows), default=None),

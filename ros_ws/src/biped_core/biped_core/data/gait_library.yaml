@@ -1,6 +1,7 @@
 # Gait library: built by `biped library build`; see README.
 format: biped-gait-library
 version: 1
+counts: {gaits: 9, transitions: 16}
 notes: ''
 gaits:
   gait1:
