@@ -12,7 +12,7 @@ WS_SOURCES := $(shell find ros_ws/src $(NODE_PKGS) -type f \
 	\( -name '*.py' -o -name '*.msg' -o -name '*.srv' -o -name '*.xml' -o -name '*.txt' \
 	   -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench soak clean
 
 setup: $(STAMP_VENV) $(STAMP_WS)
 
@@ -45,6 +45,9 @@ test: setup
 
 bench: setup
 	$(ENV) biped-ros bench
+
+soak: setup
+	$(ENV) python -m pytest -q -s -m soak -o addopts="" tests/test_soak.py
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -78,13 +78,37 @@ def spin_until(client, predicate, timeout: float = 20.0) -> bool:
     return predicate()
 
 
+NODE_EXECUTABLES = ("lib/biped_sim_node/biped_sim_node", "lib/controller_node/controller_node",
+                    "lib/gait_manager_node/gait_manager_node", "lib/biped_bringup/biped_recorder")
+
+
 def no_leftover_processes() -> list[str]:
-    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
-    mods = ("biped_sim_node.node", "controller_node.node", "gait_manager_node.node",
-            "biped_bringup.recorder")
+    """The node processes still running (none, after a test)."""
+    out = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True).stdout
     me = str(os.getpid())
-    return [line for line in out.splitlines() if any(m in line for m in mods)
+    return [line for line in out.splitlines() if any(m in line for m in NODE_EXECUTABLES)
             and not line.strip().startswith(me)]
+
+
+def start_launcher(out: Path, *extra: str, domain: int | None = None,
+                   env: dict | None = None) -> subprocess.Popen:
+    """``biped-ros launch`` as a child process (its output in out.parent / (out.name + .log)),
+    on a fresh domain unless told otherwise."""
+    domain = fresh_domain() if domain is None else domain
+    env = env_for(domain) if env is None else env
+    log = open(out.parent / f"{out.name}.log", "w")
+    return subprocess.Popen(["biped-ros", "launch", "--out", str(out), "--domain-id",
+                             str(domain), *extra], env=env, stdout=log,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def wait_for_text(path: Path, text: str, timeout: float = 60.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.2)
+    return False
 
 
 PY = sys.executable

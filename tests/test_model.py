@@ -1,10 +1,11 @@
 """Robot model: Pinocchio's D and H against an independent Lagrangian, symmetry, impact."""
-import lagrangian
 import numpy as np
 import pytest
 
 from biped_core.errors import InputError
 from biped_core.model import MIRROR_Q, NQ, BipedModel, as_state, theta
+
+import lagrangian
 
 RNG = np.random.default_rng(20261212)
 

@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-import rosutil
 import yaml
 
 from biped_core.constraints import PhysicalLimits
@@ -17,6 +16,8 @@ from biped_core.hybrid import Simulator
 from biped_core.mcaplog import read_log
 from biped_core.report import step_table
 from biped_core.supervisor import GaitSupervisor, walk
+
+import rosutil
 
 pytestmark = pytest.mark.ros
 

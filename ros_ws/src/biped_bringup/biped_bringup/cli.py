@@ -166,7 +166,6 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
     """Walk ``gait`` until a signal (KeyboardInterrupt); returns why the run failed if it
     did first: a node that died, or a run that ended by itself (a fall, a fault, a lockstep
     timeout, another run's traffic). Each broken physical constraint is printed."""
-    import rclpy
 
     from biped_bringup.launcher import STATUS_NAMES
     from biped_interfaces.srv import ResetSimulation
@@ -176,7 +175,7 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
     _say(f"biped-ros: walking {gait} ({r.message}); Ctrl-C to stop")
     seen = 0
     while True:
-        rclpy.spin_once(client, timeout_sec=0.2)
+        client.spin(0.2)
         for m in list(client.violations)[seen:]:
             if m.run_id == r.run_id:
                 _say(f"biped-ros: {m.reason}", err=True)
@@ -235,7 +234,6 @@ def cmd_gaits(args) -> int:
 
 
 def cmd_status(args) -> int:
-    import rclpy
 
     from biped_bringup.launcher import STATUS_NAMES
     from biped_bringup.topics import PHASE_TO_MSG
@@ -246,7 +244,7 @@ def cmd_status(args) -> int:
     deadline = time.monotonic() + args.timeout
     last, n = time.monotonic(), -1
     while time.monotonic() < deadline:
-        rclpy.spin_once(c, timeout_sec=0.05)
+        c.spin(0.05)
         count = c.received
         if count != n:
             n, last = count, time.monotonic()
@@ -358,9 +356,9 @@ def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3) -> float:
 
 def cmd_bench(args) -> int:
     from biped_core import bench
-    from biped_core.serialize import plain as jsonable
     from biped_core.library import load_library
     from biped_core.params import load_params
+    from biped_core.serialize import plain as jsonable
     extra = {"ros": ros_bench}
     result = bench.run(load_params(args.params), load_library(args.library), args.only, extra)
     print(json.dumps(jsonable(result), indent=2))

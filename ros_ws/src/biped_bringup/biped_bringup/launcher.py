@@ -29,6 +29,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from biped_bringup import topics as T
+from biped_bringup.nodeutil import check_stop
 from biped_bringup.scenario import Scenario
 from biped_core.errors import BipedError
 from biped_interfaces.msg import SimStatus
@@ -208,6 +209,13 @@ class Client(Node):
         if msg.status == SimStatus.CONSTRAINT_VIOLATED:
             self.violations.append(msg)
 
+    def spin(self, timeout: float) -> None:
+        """Serve this node's callbacks for up to ``timeout``; KeyboardInterrupt after a stop
+        signal (SIGINT, SIGTERM, SIGHUP)."""
+        check_stop()
+        rclpy.spin_once(self, timeout_sec=timeout)
+        check_stop()
+
     def run_status(self, run_id: int):
         """The latest SimStatus of run ``run_id`` (None before its first)."""
         return next((m for m in reversed(self.status_history) if m.run_id == run_id), None)
@@ -222,7 +230,9 @@ class Client(Node):
             raise BipedError(f"service {client.srv_name} is not available (is the system "
                              f"running on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}?)")
         future = client.call_async(request)
-        rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            self.spin(0.05)
         if not future.done():
             raise BipedError(f"service {client.srv_name} did not answer within {timeout:g} s")
         return future.result()
@@ -245,7 +255,7 @@ class Client(Node):
             if time.monotonic() > deadline:
                 raise BipedError(f"the system did not come up within {timeout:g} s; missing: "
                                  f"{', '.join(missing)}")
-            rclpy.spin_once(self, timeout_sec=0.1)
+            self.spin(0.1)
 
 
 def make_request(call: str, args: dict):
@@ -281,7 +291,7 @@ def run_scenario(client: Client, system: System, scenario: Scenario,
     last_step = 0
     deadline = time.monotonic() + timeout_per_step
     while True:
-        rclpy.spin_once(client, timeout_sec=0.05)
+        client.spin(0.05)
         st = client.run_status(run)
         mine = [m for m in list(client.impacts)[-3:] if m.run_id == run]
         if mine and mine[-1].step_index != last_step:

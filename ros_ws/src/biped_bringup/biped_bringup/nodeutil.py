@@ -1,10 +1,11 @@
 """How every node of the system is run: init, spin, and a clean stop on any signal.
 
-A node stops cleanly on SIGINT, SIGTERM and SIGHUP alike: the signal raises
-KeyboardInterrupt in the spinning thread, the node's ``close()`` runs with the ROS context
-still alive (the recorder finishes its file there), and the process exits 0 without a
-traceback. A configuration error exits 2 with one line; an unexpected exception exits 1
-with one line naming it (the launcher reports the node and its status).
+A node stops cleanly on SIGINT, SIGTERM and SIGHUP alike: the signal only sets a flag, the
+spin loop sees it within ``HEARTBEAT`` and leaves, the node's ``close()`` runs with the ROS
+context still alive (the recorder finishes its file there), and the process exits 0
+without a traceback. (Raising from the signal handler instead could interrupt rclpy in the
+middle of a call into C++.) A configuration error exits 2 with one line; an unexpected
+exception exits 1 with one line naming it (the launcher reports the node and its status).
 """
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import functools
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Callable
 
@@ -26,14 +28,28 @@ COLD_PERIOD = 0.02      # [s] how often the lockstep loop also serves the node's
 HEARTBEAT = 0.1         # [s] a node wakes at least this often, so that a signal is seen
 
 
-def _interrupt(_signum, _frame):
-    raise KeyboardInterrupt
+_STOP = threading.Event()
+
+
+def _request_stop(_signum, _frame) -> None:
+    _STOP.set()
 
 
 def install_stop_handlers() -> None:
-    """SIGINT, SIGTERM and SIGHUP all raise KeyboardInterrupt: one clean way to stop."""
+    """SIGINT, SIGTERM and SIGHUP all request a stop (``stop_requested``): one clean way."""
+    _STOP.clear()
     for sig in STOP_SIGNALS:
-        signal.signal(sig, _interrupt)
+        signal.signal(sig, _request_stop)
+
+
+def stop_requested() -> bool:
+    return _STOP.is_set()
+
+
+def check_stop() -> None:
+    """Raise KeyboardInterrupt here, at a safe point, if a stop signal came."""
+    if _STOP.is_set():
+        raise KeyboardInterrupt
 
 
 def guarded(callback: Callable, what: str, logger) -> Callable:
@@ -98,7 +114,7 @@ def spin_lockstep(hot, node) -> None:
     context = node.context
     next_slow = 0.0
     try:
-        while context.ok():
+        while context.ok() and not _STOP.is_set():
             fast.spin_once(timeout_sec=COLD_PERIOD)
             now = time.monotonic()
             if now >= next_slow:
@@ -111,10 +127,22 @@ def spin_lockstep(hot, node) -> None:
         slow.shutdown(timeout_sec=0.1)
 
 
+def spin(node) -> None:
+    """Spin ``node`` until a stop signal."""
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        while node.context.ok() and not _STOP.is_set():
+            ex.spin_once(timeout_sec=HEARTBEAT)
+    finally:
+        ex.shutdown(timeout_sec=0.1)
+
+
 def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> None:
     """Create the node, spin it until a stop signal, then call its ``close()`` if it has one.
 
-    The node wakes at least every ``HEARTBEAT`` so that the signal is seen. Exit status: 0
+    The loop looks for a stop signal at least every ``HEARTBEAT``. Exit status: 0
     after a signal, 2 with one line on a configuration error, 1 with one line on anything
     else (a node that crashed)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -125,14 +153,13 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     profiler = None
     try:
         node = factory()
-        node.create_timer(HEARTBEAT, lambda: None)
         if profile:                     # developer aid: a cProfile dump per node
             import cProfile
             profiler = cProfile.Profile()
             profiler.enable()
         hot = getattr(node, "lockstep_node", None)
         if hot is None:
-            rclpy.spin(node)
+            spin(node)
         else:
             spin_lockstep(hot, node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -19,7 +19,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from biped_bringup import topics as T
-from biped_bringup.nodeutil import install_stop_handlers, lockstep_node
+from biped_bringup.nodeutil import install_stop_handlers, lockstep_node, stop_requested
 
 PING = "/biped_pingpong/state"
 PONG = "/biped_pingpong/torque"
@@ -43,7 +43,7 @@ def echo() -> None:
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop_requested():
             ex.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
         pass

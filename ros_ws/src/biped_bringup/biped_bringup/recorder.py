@@ -133,8 +133,11 @@ class RecorderNode(Node):
             self.stream = open(self.path, "wb")
         except OSError as exc:
             raise BipedError(f"cannot write the log {self.path}: {exc.strerror}") from None
+        # Every chunk and the whole data section carry CRCs, so that a reader can tell a
+        # damaged file from a good one.
         self.writer = Writer(self.stream, chunk_size=chunk_kb * 1024,
-                             compression=CompressionType.ZSTD)
+                             compression=CompressionType.ZSTD, enable_crcs=True,
+                             enable_data_crcs=True)
         self.writer.start(profile="ros2", library="biped_bringup recorder")
         self.channels: dict[str, int] = {}
         self.sequence: dict[str, int] = {}

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from biped_bringup import topics as T
+from biped_bringup.nodeutil import check_stop
 from biped_core.errors import BipedError
 from biped_core.mcaplog import read_log
 
@@ -59,6 +60,7 @@ class Replayer(Node):
         while time.monotonic() < deadline:
             if all(self.count_subscribers(t) > 0 for t in topics):
                 return
+            check_stop()
             rclpy.spin_once(self, timeout_sec=0.05)
 
     def run(self, rate: float = 1.0) -> int:
@@ -70,6 +72,7 @@ class Replayer(Node):
         t_log0 = self.messages[0].log_time
         t_wall0 = time.monotonic()
         for m in self.messages:
+            check_stop()
             if rate > 0:
                 due = t_wall0 + (m.log_time - t_log0) * 1e-9 / rate
                 delay = due - time.monotonic()

@@ -144,7 +144,7 @@ def theta_dot_values(x: np.ndarray) -> np.ndarray:
     return np.atleast_2d(x)[:, NQ:] @ PHASE_ROW
 
 
-def swing_height_value(t: np.ndarray, z_sw: np.ndarray) -> float:
+def swing_height_value(t: np.ndarray, z_sw: np.ndarray) -> float | None:
     """The lowest swing-foot height between lift-off and touchdown [m].
 
     The swing foot leaves the ground at t = 0 and touches it at the impact, so only the
@@ -153,7 +153,7 @@ def swing_height_value(t: np.ndarray, z_sw: np.ndarray) -> float:
     (a negative height). Otherwise it is the lowest height over the middle of the step."""
     t, z = np.asarray(t, float), np.asarray(z_sw, float)
     if len(t) < 3:
-        return float("nan")
+        return None                          # no sample inside the step: nothing to judge
     inner = z[1:-1]
     if inner.min() <= 0.0:
         return float(inner.min())
@@ -166,8 +166,11 @@ def swing_height_value(t: np.ndarray, z_sw: np.ndarray) -> float:
 def step_values(t, x, u, grf, z_sw, liftoff: float | None) -> dict[str, float]:
     """The value of each constraint over one step (``liftoff``: None if it did not impact)."""
     fn, ratio = contact_values(grf)
-    out = {NORMAL_FORCE: fn, FRICTION: ratio, SWING_FOOT: swing_height_value(t, z_sw),
-           THETA_DOT: float(theta_dot_values(x).min()), TORQUE: torque_value(u)}
+    out = {NORMAL_FORCE: fn, FRICTION: ratio, THETA_DOT: float(theta_dot_values(x).min()),
+           TORQUE: torque_value(u)}
+    swing = swing_height_value(t, z_sw)
+    if swing is not None:
+        out[SWING_FOOT] = swing
     if liftoff is not None:
         out[LIFTOFF] = float(liftoff)
     return out

@@ -58,6 +58,25 @@ class EventCache:
         return self._cache[key]
 
 
+def locate(events: Sequence[Event], hits: list[int], dense, t0: float, t1: float,
+           y1: np.ndarray):
+    """The first of the events ``hits`` crossed on [t0, t1]: (event, time, state), located on
+    the dense output with Brent's method. Where the interpolant does not cross although the
+    step's end does (a violent step), the event is placed at the end of the step."""
+    best = None
+    for i in hits:
+        ev = events[i]
+        if ev.g(dense(t0)) > 0.0 >= ev.g(dense(t1)):
+            te = brentq(lambda s: ev.g(dense(s)), t0, t1, xtol=EVENT_XTOL,
+                        rtol=4 * np.finfo(float).eps)
+        else:
+            te = t1
+        if best is None or te < best[1]:
+            best = (ev, te)
+    ev, te = best
+    return ev, te, (y1.copy() if te == t1 else dense(te))
+
+
 def advance(solver, events: Sequence[Event], g_prev: list[float],
             on_step: Callable[[float, np.ndarray], None] | None, max_steps: int = 10 ** 9):
     """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
@@ -77,15 +96,7 @@ def advance(solver, events: Sequence[Event], g_prev: list[float],
                 hits.append(i)
             g_prev[i] = g_new
         if hits:
-            dense = solver.dense_output()
-            best = None
-            for i in hits:
-                ev = events[i]
-                te = brentq(lambda s: ev.g(dense(s)), t_old, solver.t, xtol=EVENT_XTOL,
-                            rtol=4 * np.finfo(float).eps)
-                if best is None or te < best[1]:
-                    best = (ev, te)
-            return best[0], best[1], dense(best[1])
+            return locate(events, hits, solver.dense_output(), t_old, solver.t, solver.y)
         if on_step is not None:
             on_step(solver.t, solver.y)
     return None

@@ -49,6 +49,27 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _summary_damage(f, footer, size: int) -> str:
+    """'' if the summary section matches the footer's CRC (or has none), else what is
+    wrong: the summary holds the indexes other readers seek with."""
+    import struct
+    import zlib
+
+    from mcap.opcode import Opcode
+    if not footer.summary_crc or not footer.summary_start:
+        return ""
+    footer_start = size - 8 - (1 + 8 + 20)             # magic, then the footer record
+    here = f.tell()
+    f.seek(footer.summary_start)
+    summary = f.read(footer_start - footer.summary_start)
+    f.seek(here)
+    crc = zlib.crc32(summary)
+    crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, footer.summary_start,
+                                 footer.summary_offset_start), crc)
+    return "" if crc == footer.summary_crc else \
+        "its summary section (the index other readers seek with) fails its CRC"
+
+
 def read_log(path: str | Path, decode: bool = True) -> Log:
     """All readable messages of a log in log-time order, decoded with their schemas."""
     from mcap.records import Channel, DataEnd, Footer, Header, Message, Schema
@@ -83,6 +104,7 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
             for rec in reader.records:
                 if isinstance(rec, Footer):
                     footer = True
+                    damage = _summary_damage(f, rec, size)
                 elif isinstance(rec, DataEnd):
                     in_summary = True          # the summary repeats what was read already
                 elif in_summary:

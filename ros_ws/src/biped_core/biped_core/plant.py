@@ -23,15 +23,14 @@ import pinocchio as pin
 from scipy.integrate import RK45
 from scipy.integrate._ivp.common import norm
 from scipy.integrate._ivp.rk import RkDenseOutput, rk_step
-from scipy.optimize import brentq
 
 from . import constraints as C
 from .errors import InputError
-from .events import EventCache, advance
+from .events import EventCache, advance, locate
 from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state
 from .modes import SimMode
 from .records import IMPACT, StepRecord, build_record
-from .settings import EVENT_XTOL, StepSettings
+from .settings import StepSettings
 
 
 @dataclass
@@ -177,15 +176,9 @@ class Plant:
             self._g_cache = (y1, g_new)
             return t1, y1, None
         self._g_cache = None
-        dense = RkDenseOutput(t0, t1, x, K.T.dot(RK45.P))
-        best = None
-        for i in hits:
-            ev = events[i]
-            te = brentq(lambda s: ev.g(dense(s)), t0, t1, xtol=EVENT_XTOL,
-                        rtol=4 * np.finfo(float).eps)
-            if best is None or te < best[1]:
-                best = (ev, te)
-        return best[1], dense(best[1]), best[0].name
+        ev, te, xe = locate(events, hits, RkDenseOutput(t0, t1, x, K.T.dot(RK45.P)), t0, t1,
+                            y1)
+        return te, xe, ev.name
 
     # ---- one tick --------------------------------------------------------------------------
     def _new(self, values: dict[str, float]) -> list[C.Margin]:

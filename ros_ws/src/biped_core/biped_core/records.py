@@ -73,7 +73,8 @@ class StepRecord:
 
     @property
     def min_swing_height(self) -> float:
-        return self.values[C.SWING_FOOT]
+        """NaN for a step with no sample strictly inside it."""
+        return self.values.get(C.SWING_FOOT, float("nan"))
 
     @property
     def swing_clearance(self) -> float:

@@ -43,9 +43,12 @@ def run_messages(log: Log, topic: str, run: int | None) -> list:
 
 def impact_values(ev) -> dict[str, float]:
     """The physical-constraint values of a step, as its ImpactEvent carries them."""
-    return {C.NORMAL_FORCE: ev.min_normal_force, C.FRICTION: ev.max_friction_ratio,
-            C.SWING_FOOT: ev.min_swing_height, C.THETA_DOT: ev.min_theta_dot,
-            C.LIFTOFF: ev.liftoff_velocity, C.TORQUE: ev.peak_torque}
+    out = {C.NORMAL_FORCE: ev.min_normal_force, C.FRICTION: ev.max_friction_ratio,
+           C.SWING_FOOT: ev.min_swing_height, C.THETA_DOT: ev.min_theta_dot,
+           C.LIFTOFF: ev.liftoff_velocity, C.TORQUE: ev.peak_torque}
+    if ev.min_swing_height != ev.min_swing_height:       # NaN: no sample inside the step
+        del out[C.SWING_FOOT]
+    return out
 
 
 def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:

@@ -1,0 +1,327 @@
+"""A run that went wrong never reports success: the hostile cases of the system, each
+numbered as in the issue that listed them."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from biped_core.library import DEFAULT_LIBRARY_FILE
+from biped_core.mcaplog import read_log
+from biped_core.paths import DEFAULT_PARAMS_FILE
+
+import rosutil
+
+pytestmark = pytest.mark.ros
+DEMO = str(rosutil.DEMO)
+
+
+def biped(*args, timeout=300):
+    return subprocess.run(["biped", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def biped_ros(*args, env=None, timeout=120):
+    return subprocess.run(["biped-ros", *args], capture_output=True, text=True, timeout=timeout,
+                          env=env)
+
+
+def one_clean_line(proc, code=2, *fragments):
+    """Exit ``code`` with one line on stderr, no traceback, naming each fragment."""
+    assert proc.returncode == code, (proc.returncode, proc.stdout[-500:], proc.stderr[-800:])
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    for f in fragments:
+        assert f in proc.stderr, (f, proc.stderr)
+
+
+@pytest.fixture(scope="module")
+def demo_log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hostile_demo")
+    proc = rosutil.launch(out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out / "run.mcap"
+
+
+def steps_table(out: Path) -> list[tuple]:
+    rows = json.loads((out / "report" / "summary.json").read_text())["steps_table"]
+    return [(r["step"], r["gait"], r["mode"], r["gain_index"], r["error_norm"]) for r in rows]
+
+
+# ---- 1. two runs on one host ---------------------------------------------------------------
+def test_two_launches_at_once_each_take_a_free_domain_and_walk_their_own_run(tmp_path):
+    env = dict(os.environ)
+    env.pop("ROS_DOMAIN_ID", None)
+    outs = [tmp_path / "a", tmp_path / "b"]
+    procs = [subprocess.Popen(["biped-ros", "launch", "--scenario", DEMO, "--out", str(o),
+                               "--report"], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True) for o in outs]
+    texts = [p.communicate(timeout=300)[0] for p in procs]
+    for p, t in zip(procs, texts):
+        assert p.returncode == 0, t
+    domains = [t.split("ROS_DOMAIN_ID=")[1].split(",")[0] for t in texts]
+    assert domains[0] != domains[1]
+    a, b = (steps_table(o) for o in outs)
+    assert a == b and len(a) == 20
+    assert a[-1][4] < 1e-10                           # converged to gait 1's fixed point
+    for o in outs:
+        log = read_log(o / "run.mcap")
+        assert len(log.topic("/biped/torque_command")) == len(log.topic("/biped/state"))
+
+
+def test_two_systems_on_one_domain_are_caught(tmp_path):
+    """Forced onto one domain, the runs see each other's traffic and one of them stops with
+    FOREIGN_TRAFFIC; neither reports a normal end."""
+    from biped_bringup.launcher import System
+    from biped_interfaces.srv import ResetSimulation
+    with rosutil.running_system(tmp_path / "a", {"biped_sim_node": {"autostart": False}},
+                                record=False) as (system_a, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait2"), 30).success
+        other = System(tmp_path / "b", system_a.domain_id,
+                       {"biped_sim_node": {"autostart": True}}, record=False)
+        other.start()
+        try:
+            assert rosutil.spin_until(c, lambda: any(m.status == 8 for m in c.status_history),
+                                      60)
+        finally:
+            other.stop()
+    foreign = [m for m in c.status_history if m.status == 8]
+    assert foreign and "another run" in foreign[0].reason or "publishers" in foreign[0].reason
+
+
+# ---- 2. any failed node fails the run ------------------------------------------------------
+@pytest.mark.parametrize("victim", ["gait_manager_node", "biped_sim_node", "biped_recorder"])
+def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
+    out = tmp_path / "run"
+    proc = rosutil.start_launcher(out)
+    log = tmp_path / "run.log"
+    assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
+    time.sleep(2)
+    subprocess.run(["pkill", "-9", "-f", f"lib/[^ ]*/{victim}"])
+    proc.wait(60)
+    text = log.read_text()
+    assert proc.returncode == 1, text
+    assert victim in text and "SIGKILL" in text and "Traceback" not in text
+    assert rosutil.no_leftover_processes() == []
+
+
+# ---- 3. signals ----------------------------------------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig):
+    out = tmp_path / "run"
+    proc = rosutil.start_launcher(out)
+    log = tmp_path / "run.log"
+    assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
+    time.sleep(2)
+    proc.send_signal(sig)
+    proc.wait(60)
+    assert proc.returncode == 0, log.read_text()
+    assert rosutil.no_leftover_processes() == []
+    for f in [log, *(out / "logs").glob("*.log")]:
+        assert "Traceback" not in f.read_text(), f
+    assert read_log(out / "run.mcap").complete
+
+
+def test_children_never_outlive_a_killed_launcher(tmp_path):
+    proc = rosutil.start_launcher(tmp_path / "run")
+    assert rosutil.wait_for_text(tmp_path / "run.log", "Ctrl-C to stop", 60)
+    proc.kill()
+    proc.wait(10)
+    deadline = time.monotonic() + 10
+    while rosutil.no_leftover_processes() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert rosutil.no_leftover_processes() == []
+
+
+def test_a_node_run_alone_stops_on_ctrl_c_with_status_0(tmp_path):
+    from ament_index_python.packages import get_package_prefix
+    domain = rosutil.fresh_domain()
+    exe = Path(get_package_prefix("controller_node")) / "lib" / "controller_node" / \
+        "controller_node"
+    proc = subprocess.Popen([str(exe)], env=rosutil.env_for(domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    time.sleep(4)
+    proc.send_signal(signal.SIGINT)
+    text, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and "Traceback" not in text, text
+
+
+# ---- 4., 5., 6. requests and messages that used to kill or wedge a node ---------------------
+def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(tmp_path):
+    import rclpy
+
+    from biped_bringup import topics as T
+    from biped_interfaces.msg import HybridState, ImpactEvent
+    from biped_interfaces.srv import ApplyPush, ResetSimulation
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False}}) \
+            as (system, c):
+        for state in ([1.0] * 16, [1e300] * 16):
+            r = c.call("reset", ResetSimulation.Request(gait="gait2", state=state), 30)
+            assert isinstance(r.success, bool) and r.message     # an answer, either way
+            rosutil.spin_until(c, lambda: False, 1.0)
+            assert system.dead() == {}
+        r = c.call("reset", ResetSimulation.Request(gait="gait2"), 30)
+        assert r.success
+        run = r.run_id
+        assert rosutil.spin_until(c, lambda: sum(m.run_id == run for m in c.impacts) >= 3, 60)
+        # 6: a NaN impact from the future must not wedge the manager
+        pub_i = c.create_publisher(ImpactEvent, T.IMPACT.name, T.IMPACT.qos)
+        imp = ImpactEvent(run_id=run, step_index=10 ** 6)
+        imp.header.stamp.sec = 10 ** 9
+        imp.pre_impact_state = [float("nan")] * 16
+        pub_i.publish(imp)
+        n = sum(m.run_id == run for m in c.impacts)
+        assert rosutil.spin_until(c, lambda: sum(m.run_id == run for m in c.impacts) >= n + 3,
+                                  60), "the manager is wedged"
+        # 5: a push the controller answers beyond the torque limit
+        assert c.call("push", ApplyPush.Request(impulse=[0.0, 0.3, 0.0])).success
+        assert rosutil.spin_until(c, lambda: any(
+            m.run_id == run and m.status in (2, 3, 4) for m in c.status_history), 60)
+        rosutil.spin_until(c, lambda: False, 2.0)
+        statuses = [m for m in c.status_history if m.run_id == run]
+        assert not any(m.status == 4 for m in statuses)          # never LOCKSTEP_TIMEOUT
+        assert any(m.status == 3 and "torque" in m.reason for m in statuses), \
+            [m.reason for m in statuses]
+        r = c.call("reset", ResetSimulation.Request(gait="gait2"), 30)
+        assert r.success and r.run_id != run
+        assert rosutil.spin_until(c, lambda: sum(m.run_id == r.run_id for m in c.impacts) >= 4,
+                                  60), "a reset after a violation must walk"
+        # 6: a HybridState with a negative stamp must not end the recorder; a second
+        # publisher of the lockstep state is another system, and the run says so
+        pub_s = c.create_publisher(HybridState, T.STATE.name, T.STATE.qos)
+        bad = HybridState(run_id=r.run_id)
+        bad.header.stamp.sec = -1
+        rosutil.spin_until(c, lambda: c.count_subscribers(T.STATE.name) >= 2, 10)
+        pub_s.publish(bad)
+        assert rosutil.spin_until(c, lambda: any(
+            m.run_id == r.run_id and m.status == 8 for m in c.status_history), 30)
+        rclpy.spin_once(c, timeout_sec=0.1)
+        assert system.dead() == {}
+    assert system.stop() == {}
+    log = read_log(tmp_path / "run.mcap")
+    assert log.complete, log.damage
+
+
+# ---- 8. status is the latest ---------------------------------------------------------------
+def test_status_reports_the_latest_step(tmp_path):
+    from biped_interfaces.srv import ResetSimulation
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False}},
+                                record=False) as (system, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait2"), 30).success
+        assert rosutil.spin_until(c, lambda: len(c.impacts) >= 12, 60)
+        proc = biped_ros("status", env=rosutil.env_for(system.domain_id))
+        rosutil.spin_until(c, lambda: False, 0.2)
+        latest = c.impacts[-1].step_index
+    assert proc.returncode == 0, proc.stderr
+    st = json.loads(proc.stdout)
+    assert st["gait_status"]["step_index"] >= latest - 1 >= 10
+
+
+# ---- 9. damaged logs -----------------------------------------------------------------------
+def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path):
+    data = demo_log.read_bytes()
+    rng = random.Random(7)
+    cases = {"empty": b"", "head": data[:10], "half": data[:len(data) // 2]}
+    for i in range(6):
+        cut = rng.randrange(20, len(data) - 1)
+        cases[f"cut{i}"] = data[:cut]
+    for i in range(8):
+        b = bytearray(data)
+        pos = rng.randrange(100, len(data) - 200)
+        b[pos] ^= 0xFF
+        cases[f"flip{i}"] = bytes(b)
+    for name, blob in cases.items():
+        path = tmp_path / f"{name}.mcap"
+        path.write_bytes(blob)
+        proc = biped("report", str(path), "--out", str(tmp_path / f"r_{name}"))
+        assert proc.returncode == 2, (name, proc.stdout[-300:], proc.stderr)
+        one_clean_line(proc, 2)
+        if name == "empty":
+            assert "empty" in proc.stderr
+    one_clean_line(biped("report", str(tmp_path), "--out", str(tmp_path / "r")), 2, "folder")
+    proc = biped_ros("replay", str(tmp_path / "half.mcap"), "--rate", "0",
+                     env=rosutil.env_for(rosutil.fresh_domain()))
+    assert proc.returncode == 2 and "damaged" in proc.stderr and "Traceback" not in proc.stderr
+    intact = read_log(demo_log)
+    assert intact.complete and intact.damage == ""
+
+
+# ---- 10. unwritable outputs, checked before the work ---------------------------------------
+def test_unwritable_outputs_are_refused_before_the_work(demo_log):
+    bad = "/proc/biped/x"
+    t0 = time.monotonic()
+    for args in (("report", str(demo_log), "--out", bad),
+                 ("robustness", "--gait", "gait1", "--out", bad),
+                 ("reproduce", "--out", bad),
+                 ("gait", "design", "--step-length", "0.165", "--name", "g", "--out",
+                  bad + "/lib.yaml")):
+        one_clean_line(biped(*args), 2, "cannot write")
+    assert time.monotonic() - t0 < 60
+    proc = biped_ros("launch", "--out", bad, "--domain-id", str(rosutil.fresh_domain()))
+    one_clean_line(proc, 2, "cannot write")
+
+
+# ---- 11., 12. inputs -----------------------------------------------------------------------
+@pytest.mark.parametrize("args,fragment", [
+    (("demo", "--steps", "0"), "--steps"),
+    (("demo", "--steps", "-3"), "--steps"),
+    (("simulate", "--gait", "gait1", "--steps", "1000000"), "--steps"),
+    (("transition", "simulate", "--from", "gait2", "--to", "gait1", "--steps", "0"), "--steps"),
+    (("robustness", "--gait", "gait1", "--steps", "0"), "--steps"),
+    (("simulate", "--gait", "gait1", "--perturb-velocity", "1e9"), "perturbation"),
+])
+def test_counts_and_sizes_out_of_range_are_refused(args, fragment):
+    one_clean_line(biped(*args), 2, fragment)
+
+
+def test_a_sampled_walk_from_a_strange_state_reports_what_happens():
+    proc = biped("simulate", "--gait", "gait1", "--mode", "sampled", "--steps", "3", "--state",
+                 ",".join(["1.0"] * 16), "--json")
+    assert "Traceback" not in proc.stderr
+    assert proc.returncode in (0, 2), proc.stderr
+    if proc.returncode == 0:
+        d = json.loads(proc.stdout)
+        assert d["fell"] is not None or d["physically_valid"] is False
+
+
+def test_damaged_input_files_are_refused_in_one_line(tmp_path):
+    text = DEFAULT_LIBRARY_FILE.read_text()
+    (tmp_path / "half.yaml").write_text(text[:len(text) // 2].rsplit("\n  L", 1)[0] + "\n")
+    one_clean_line(biped("gait", "list", "--library", str(tmp_path / "half.yaml")), 2,
+                   "incomplete")
+    doc = yaml.safe_load(text)
+    for value in (-1.0, 0.0):
+        doc["gaits"]["gait1"]["computed"]["step_duration"] = value
+        (tmp_path / "neg.yaml").write_text(yaml.safe_dump(doc))
+        one_clean_line(biped("gait", "list", "--library", str(tmp_path / "neg.yaml")), 2,
+                       "step_duration")
+    (tmp_path / "noise.bin").write_bytes(bytes(np.random.default_rng(3).integers(
+        0, 256, 4000, dtype=np.uint8)))
+    noise = str(tmp_path / "noise.bin")
+    for args in (("gait", "list", "--params", noise), ("gait", "list", "--library", noise)):
+        one_clean_line(biped(*args), 2)
+    one_clean_line(biped_ros("launch", "--scenario", noise, "--domain-id",
+                             str(rosutil.fresh_domain())), 2)
+    (tmp_path / "bad.yaml").write_text("robot: [1, 2\ncontrol: {")
+    one_clean_line(biped("gait", "list", "--params", str(tmp_path / "bad.yaml")), 2, "line")
+    params = yaml.safe_load(DEFAULT_PARAMS_FILE.read_text())
+    params["limits"]["torque"] = -1
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(params))
+    one_clean_line(biped("simulate", "--gait", "gait1", "--params", str(tmp_path / "p.yaml")),
+                   2, "limits.torque")
+
+
+def test_ros_command_inputs_are_checked(demo_log):
+    env = rosutil.env_for(rosutil.fresh_domain())
+    one_clean_line(biped_ros("replay", str(demo_log), "--rate", "nan", env=env), 2, "--rate")
+    one_clean_line(biped_ros("launch", "--domain-id", "999", env=env), 2, "ROS_DOMAIN_ID")
+    assert shutil.which("biped-ros")
