@@ -82,13 +82,18 @@ class Bump:
     theta_end: float
     theta_peak: float
 
-    def evaluate(self, th: float) -> tuple[float, float, float]:
+    def __post_init__(self):
         span = self.theta_end - self.theta_start
+        tm = (self.theta_peak - self.theta_start) / span
+        object.__setattr__(self, "_span", span)
+        object.__setattr__(self, "_c", 1.0 / (tm * tm * (1.0 - tm) ** 3))
+
+    def evaluate(self, th: float) -> tuple[float, float, float]:
+        span = self._span
         tau = (th - self.theta_start) / span
         if tau >= 1.0:
             return 0.0, 0.0, 0.0
-        tm = (self.theta_peak - self.theta_start) / span
-        c = 1.0 / (tm * tm * (1.0 - tm) ** 3)
+        c = self._c
         r = 1.0 - tau
         p = c * tau * tau * r ** 3
         dp = c * (2.0 * tau * r ** 3 - 3.0 * tau * tau * r * r) / span

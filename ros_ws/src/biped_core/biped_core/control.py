@@ -13,14 +13,19 @@ The controller imposes the output dynamics of eq. (11),
 on the plant D ddq + H = B u (eq. 1). With B = [0; I] the two unactuated rows of eq. (1)
 do not contain u, so these eight equations fix ddq, and u = (D ddq + H)[2:]. That is
 exactly u = -(LgLf y)^-1 (Lf^2 y + Kp/eps^2 y + Kd/eps dy) of eq. (11), without forming
-D^-1 (one 8x8 solve per evaluation).
+D^-1.
+
+The eight equations are solved by their structure: the six output equations give the
+actuated accelerations as an affine function of q1's, ddq_a = a + b ddq1 (theta depends
+on q1 and q3 only), and the two unactuated rows of eq. (1) then leave a 2 x 2 system in
+ddq1 and ddq2. The decoupling matrix LgLf y is singular exactly when that system is, or
+when 1 + h3'/2 = 0 (h3 the stance knee's profile).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dgesv
 
 from .bezier import Bezier, Bump, bezier_between, shaping_bump, transition_bump
 from .model import NQ, NU, BipedModel
@@ -43,12 +48,25 @@ class Output:
         object.__setattr__(self, "_coef", np.vstack([self.bezier.power_coefficients,
                                                      self.amplitude]))
 
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(5, 6): the Bezier's power coefficients over the bump amplitude."""
+        return self._coef
+
+    def basis_rows(self, th: float) -> tuple[list[float], list[float], list[float]]:
+        """d^j/dtheta^j of [1, s, s^2, s^3, bump(theta)], j = 0, 1, 2, as plain floats: h
+        and its derivatives are these rows times ``coefficients``."""
+        bz = self.bezier
+        d1 = 1.0 / (bz.theta_f - bz.theta_ini)
+        s = (th - bz.theta_ini) * d1
+        d2 = d1 * d1
+        p, dp, ddp = self.bump.evaluate(th)
+        return ([1.0, s, s * s, s * s * s, p], [0.0, d1, 2.0 * s * d1, 3.0 * s * s * d1, dp],
+                [0.0, 0.0, 2.0 * d2, 6.0 * s * d2, ddp])
+
     def derivatives(self, th: float) -> np.ndarray:
         """(3, 6) array: rows h, dh/dtheta, d2h/dtheta2 at theta."""
-        basis = np.empty((3, 5))
-        basis[:, :4] = self.bezier.basis(th)
-        basis[:, 4] = self.bump.evaluate(th)
-        return basis @ self._coef
+        return np.array(self.basis_rows(th)) @ self._coef
 
     def evaluate(self, th: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, dh/dtheta, d2h/dtheta2 at theta."""
@@ -83,15 +101,6 @@ class Controller:
         self.model = model
         self.kp = gains.Kp / gains.epsilon ** 2
         self.kd = gains.Kd / gains.epsilon
-        # Rows of [D[0:2, :]; J_y]: only the two unactuated rows of D and the columns q1, q3
-        # of J_y = [0 I] - dh (dtheta/dq) change from call to call.
-        self._m = np.zeros((NQ, NQ))
-        self._m[2:, 2:] = np.eye(NU)
-        self._rhs = np.zeros(NQ)
-        self._e0 = np.eye(NU)[0]
-        # kp * q_a + kd * dq_a as one product with the state.
-        self._pd = np.hstack([np.zeros((NU, 2)), self.kp * np.eye(NU),
-                              np.zeros((NU, 2)), self.kd * np.eye(NU)])
 
     def acceleration(self, output: Output, x: np.ndarray) -> np.ndarray:
         """ddq of the closed loop at state x.
@@ -102,25 +111,41 @@ class Controller:
         return self._solve(output, x)[0]
 
     def _solve(self, output: Output, x: np.ndarray):
-        dq = x[NQ:]
-        th = -x[0] - 0.5 * x[2]
-        dth = -dq[0] - 0.5 * dq[2]
-        hs = output.derivatives(th)           # rows h, dh/dtheta, d2h/dtheta2
-        D, H = self.model.dynamics_terms(x[:NQ], dq)
-        m = self._m
-        m[:2] = D[:2]
-        dh = hs[1]
-        m[2:, 0] = dh                          # d theta/dq has -1 at q1 and -1/2 at q3
-        m[2:, 2] = self._e0 + 0.5 * dh
-        r = self._rhs
-        r[0] = -H[0]
-        r[1] = -H[1]
-        # J_y ddq = -kp y - kd dy + h'' dth^2, with y = qa - h and dy = dqa - h' dth:
-        r[2:] = np.array([self.kp, self.kd * dth, dth * dth]) @ hs - self._pd @ x
-        _, _, ddq, info = dgesv(m, r)
-        if info != 0:
+        """(ddq, D, H) of the closed loop at x. The small algebra runs on Python floats: on
+        vectors of six, one numpy call costs more than the arithmetic it does."""
+        q, dq = x[:NQ], x[NQ:]
+        D, H = self.model.dynamics_terms(q, dq)
+        xl = x.tolist()
+        th = -xl[0] - 0.5 * xl[2]
+        dth = -xl[8] - 0.5 * xl[10]
+        b0, b1, b2 = output.basis_rows(th)         # d^j/dtheta^j of [1, s, s^2, s^3, bump]
+        kp, kd = self.kp, self.kd
+        kdd, dd = kd * dth, dth * dth
+        rw = [kp * u + kdd * v + dd * w for u, v, w in zip(b0, b1, b2)]
+        # kp h + kd dth h' + dth^2 h'' and h' for the six joints, in one product:
+        wh, dh = (np.array((rw, b1)) @ output.coefficients).tolist()
+        # ddq_a = h' ddtheta + w with w = h'' dth^2 - kp y - kd dy (y = qa - h,
+        # dy = dqa - h' dth), and ddtheta = -ddq1 - ddq3/2: ddq_a = a + b ddq1.
+        w = [wh[j] - kp * xl[2 + j] - kd * xl[10 + j] for j in range(NU)]
+        den = 1.0 + 0.5 * dh[0]
+        if den == 0.0:
             raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
-        return ddq, D, H
+        f = 0.5 * w[0] / den
+        a = [w[j] - f * dh[j] for j in range(NU)]
+        b = [-dh[j] / den for j in range(NU)]
+        # The unactuated rows: D[0:2, 0:2] [ddq1, ddq2] + D[0:2, 2:] (a + b ddq1) = -H[0:2].
+        (db0, da0), (db1, da1) = (D[:2, 2:] @ np.array((b, a)).T).tolist()
+        h0, h1 = H[:2].tolist()
+        a00, a01, a10, a11 = (D[:2, :2]).ravel().tolist()
+        a00 += db0
+        a10 += db1
+        r0, r1 = -h0 - da0, -h1 - da1
+        det = a00 * a11 - a01 * a10
+        if det == 0.0:
+            raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
+        dd1 = (r0 * a11 - a01 * r1) / det
+        dd2 = (a00 * r1 - a10 * r0) / det
+        return np.array([dd1, dd2] + [a[j] + dd1 * b[j] for j in range(NU)]), D, H
 
     def closed_loop(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, ddq) of the closed loop at state x; u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
