@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import constraints as C
-from .dlqr import closed_loop_eigenvalues, dlqr_gains
+from .dlqr import REDUCED, closed_loop_eigenvalues, dlqr_gains
 from .gait import nominal_step
 from .hybrid import Simulator
 from .library import GaitLibrary, eigen_pairs
@@ -63,17 +63,17 @@ def gait_check(params, lib: GaitLibrary, name: str) -> dict:
     return out
 
 
-def gains_report(params, lib: GaitLibrary, name: str) -> dict:
-    """K1..K4 recomputed at the gait's fixed point, and the closed-loop eigenvalues of
-    A - F K_m for each (and for no feedback): the analogue of Table 2."""
+def gains_report(params, lib: GaitLibrary, name: str, reading: str = REDUCED) -> dict:
+    """K1..K4 recomputed at the gait's fixed point (in the DLQR ``reading``), and the
+    closed-loop eigenvalues of A - F K_m for each (and for no feedback): Table 2."""
     gait = lib.gait(name)
     lin = jacobians(params, gait.x_star, StepSettings.from_params(params, gait.step_duration))
-    gains = dlqr_gains(lin, params.feedback)
+    gains = dlqr_gains(lin, params.feedback, reading)
     eig = {n: eigen_pairs(closed_loop_eigenvalues(lin, K), 3) for n, K in gains.items()}
     eig["none"] = eigen_pairs(closed_loop_eigenvalues(lin, None), 3)
     radius = {n: float(np.max(np.abs(closed_loop_eigenvalues(lin, K)))) for n, K in gains.items()}
     radius["none"] = float(np.max(np.abs(lin.eigenvalues)))
-    return {"gait": name, "gains": {n: K.tolist() for n, K in gains.items()},
+    return {"gait": name, "dlqr": reading, "gains": {n: K.tolist() for n, K in gains.items()},
             "weights": [{"name": w.name, "Q": w.Q, "R": w.R} for w in params.feedback.dlqr],
             "eigenvalues": eig, "spectral_radius": radius,
             "open_loop_eigenvalues_all": eigen_pairs(lin.eigenvalues)}

@@ -117,6 +117,14 @@ def bench_gait_design(params, lib: GaitLibrary) -> dict:
             "gait_design_evaluations": res.evaluations, "gait_design_feasible": res.feasible}
 
 
+def bench_tradeoff(params, lib: GaitLibrary) -> dict:
+    """tradeoff_s: the default trade-off sweep on gait 1 (6 policies x 6 sizes, in parallel)."""
+    from .tradeoff import tradeoff
+    t0 = time.perf_counter()
+    res = tradeoff(params, lib, "gait1")
+    return {"tradeoff_s": time.perf_counter() - t0, "tradeoff_walks": len(res["results"])}
+
+
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine()}
@@ -132,6 +140,7 @@ def run(params, lib: GaitLibrary, only: list[str] | None = None,
         "simulate": lambda: bench_simulate(params, lib),
         "transition": lambda: bench_transition(params, lib),
         "gait_design": lambda: bench_gait_design(params, lib),
+        "tradeoff": lambda: bench_tradeoff(params, lib),
     }
     groups.update(extra or {})
     out = {"machine": machine()}

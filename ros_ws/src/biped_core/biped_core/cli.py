@@ -19,6 +19,7 @@ from .modes import SimMode
 from .params import load_params
 from .paths import output_dir, output_file, paper_experiment
 from .serialize import plain
+from .tradeoff import DEFAULT_SIZES as DEFAULT_TRADEOFF_SIZES
 
 
 def _emit(data: dict, as_json: bool, text=None) -> None:
@@ -123,10 +124,10 @@ def cmd_library_build(args) -> None:
 
 def cmd_gains(args) -> None:
     params, lib = _load(args)
-    data = analysis.gains_report(params, lib, args.gait)
+    data = analysis.gains_report(params, lib, args.gait, args.dlqr)
 
     def text(d):
-        rows = [f"gait {d['gait']}: three largest eigenvalues of A - F K"]
+        rows = [f"gait {d['gait']}, {d['dlqr']} DLQR: three largest eigenvalues of A - F K"]
         for n, ev in d["eigenvalues"].items():
             rows.append(f"  {n:5s} " + "  ".join(f"{re:+.4f}{im:+.4f}j" for re, im in ev)
                         + f"   |lambda|max = {d['spectral_radius'][n]:.4f}")
@@ -247,6 +248,40 @@ def cmd_report(args) -> None:
                          f"before it")
 
 
+def cmd_tradeoff(args) -> None:
+    from . import tradeoff
+    params, lib = _load(args)
+    lib.gait(args.gait)
+    _count(args.samples + 1, "--samples + 1", MAX_SAMPLES)
+    if any(not 0 < s <= experiments.MAX_PERTURBATION for s in args.sizes):
+        raise BipedError(f"every --sizes value must lie in (0, "
+                         f"{experiments.MAX_PERTURBATION:g}] rad/s")
+    if args.epsilons is not None and any(not e > 0 for e in args.epsilons):
+        raise BipedError("every --epsilons value must be positive")
+    out = output_dir(args.out, "trade-off folder") if args.out else None
+    data = tradeoff.tradeoff(params, lib, args.gait, tuple(args.sizes), args.samples,
+                             args.seed, args.dlqr, epsilons=args.epsilons)
+    if out is not None:
+        (out / "tradeoff.json").write_text(json.dumps(plain(data), indent=2))
+        tradeoff.plot_tradeoff(data, out / "tradeoff.png")
+        data["plot"] = str(out / "tradeoff.png")
+
+    def text(d):
+        rows = [f"{d['gait']}, {d['dlqr']} DLQR, first {d['window_steps']} steps; nominal "
+                f"walking effort {d['nominal_effort']:.2f} N^2 m^2 s",
+                f"{'policy':>9s} {'size':>6s} {'dir':>9s} {'steps':>5s} {'excess':>9s} "
+                f"{'peak u':>7s} {'peak dev':>8s} valid"]
+        for r in d["results"]:
+            pol = r["policy"] + (f" e={r['epsilon']:g}" if "epsilon" in r else "")
+            steps = "-" if r["steps_to_converge"] is None else str(r["steps_to_converge"])
+            exc = "-" if r["excess_effort"] is None else f"{r['excess_effort']:9.4f}"
+            rows.append(f"{pol:>9s} {r['size']:6.3f} {r['direction']:>9s} {steps:>5s} "
+                        f"{exc:>9s} {r['peak_torque']:7.2f} {r['peak_deviation']:8.3f} "
+                        f"{'yes' if r['physically_valid'] else 'NO'}")
+        return "\n".join(rows)
+    _emit(data, args.json, text)
+
+
 def cmd_robustness(args) -> None:
     params, lib = _load(args)
     _count(args.samples, "--samples", MAX_SAMPLES)
@@ -319,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("gains", help="DLQR gains and closed-loop eigenvalues (Table 2)")
     _common(p)
     p.add_argument("--gait", required=True)
+    p.add_argument("--dlqr", choices=("reduced", "full"), default="reduced",
+                   help="reduced: the DARE on the range of [A F] (default); full: the "
+                        "16-state DARE as the paper prints it")
     p.set_defaults(func=cmd_gains)
 
     p = sub.add_parser("simulate", help="walk from a velocity perturbation (section 4)")
@@ -393,6 +431,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--all-velocities", action="store_true", help="perturb dq1..dq8")
     p.add_argument("--out", help="folder for robustness.json and robustness.png")
     p.set_defaults(func=cmd_robustness)
+
+    p = sub.add_parser("tradeoff", help="convergence speed against control effort (Fig. 4)")
+    _common(p)
+    p.add_argument("--gait", required=True)
+    p.add_argument("--sizes", type=float, nargs="+", default=list(DEFAULT_TRADEOFF_SIZES),
+                   help="perturbations [rad/s] added to each of dq3..dq8")
+    p.add_argument("--samples", type=int, default=0,
+                   help="seeded random directions of the same norm, per size")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--dlqr", choices=("reduced", "full"), default="reduced")
+    p.add_argument("--epsilons", type=float, nargs="+",
+                   help="walk the adaptive policy once per value of Algorithm 1's epsilon")
+    p.add_argument("--out", help="folder for tradeoff.json and tradeoff.png")
+    p.set_defaults(func=cmd_tradeoff)
 
     p = sub.add_parser("bench", help="benchmarks, printed as JSON")
     p.add_argument("--params")

@@ -52,8 +52,27 @@ def dlqr_gain(lin: Linearization, Q: float, R: float, V: np.ndarray | None = Non
     return G @ V.T @ lin.A
 
 
-def dlqr_gains(lin: Linearization, feedback) -> dict[str, np.ndarray]:
-    """K_1..K_4 for the (Q, R) pairs of Table 1 (``feedback.dlqr`` of the parameter file)."""
+REDUCED, FULL = "reduced", "full"
+READINGS = (REDUCED, FULL)
+
+
+def dlqr_gain_full(lin: Linearization, Q: float, R: float) -> np.ndarray:
+    """The paper's literal reading: the 16-state DARE on A, F solved directly by scipy.
+
+    In this model it needs no regularisation: A's thirteen noise-level directions are
+    mapped to (nearly) zero, so the optimal gain gives them (nearly) nothing, and the result
+    equals ``dlqr_gain`` to the finite-difference noise (1e-5 relative)."""
+    Rm = R * np.eye(NU)
+    P = solve_discrete_are(lin.A, lin.F, Q * np.eye(lin.A.shape[0]), Rm)
+    return np.linalg.solve(Rm + lin.F.T @ P @ lin.F, lin.F.T @ P @ lin.A)
+
+
+def dlqr_gains(lin: Linearization, feedback, reading: str = REDUCED) -> dict[str, np.ndarray]:
+    """K_1..K_4 for the (Q, R) pairs of Table 1 (``feedback.dlqr`` of the parameter file),
+    in the ``reduced`` reading (the default, ``dlqr_gain``) or the ``full`` one
+    (``dlqr_gain_full``)."""
+    if reading == FULL:
+        return {w.name: dlqr_gain_full(lin, w.Q, w.R) for w in feedback.dlqr}
     V = reduced_basis(lin)
     return {w.name: dlqr_gain(lin, w.Q, w.R, V) for w in feedback.dlqr}
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, experiments
+from . import analysis, experiments, tradeoff
+from .dlqr import READINGS
 from .errors import ConfigError
 from .library import GaitLibrary, TransitionParams
 from .model import NQ
@@ -22,6 +23,7 @@ from .serialize import plain
 from .supervisor import WalkResult
 from .transition import design_xi
 
+FIG4_POLICIES = ("K1", "K4", "adaptive")
 JOINTS = ["q3 stance knee", "q4 stance hip pitch", "q5 stance hip roll", "q6 swing hip roll",
           "q7 swing hip pitch", "q8 swing knee"]
 
@@ -123,6 +125,13 @@ def reproduce(params, lib: GaitLibrary, out: Path, progress=None) -> dict:
     torque_plot({k: runs[k] for k in ("K1", "K4", "adaptive")}, out / "fig4_torques.png",
                 "Fig. 4: torques over the first five steps", steps=ex["torque_steps"])
 
+    say("Fig. 4: effort against convergence, both readings of the DLQR")
+    result["fig4"] = {}
+    for reading in READINGS:
+        to = tradeoff.tradeoff(params, lib, ex["gait"], sizes=(ex["perturbation"],),
+                               reading=reading, policies=FIG4_POLICIES)
+        result["fig4"][reading] = tradeoff.paper_rows(to, ex["perturbation"], FIG4_POLICIES)
+
     say("Section 4: transition gait 2 -> gait 1")
     trans = {}
     truns = {}
@@ -193,6 +202,19 @@ def markdown(r: dict) -> str:
                     f"{ours} |")
     rows.append(f"| section 4 experiment: physically valid walks | - | "
                 f"{_verdicts(r['steps_to_converge'])} |")
+    for reading, f4 in r["fig4"].items():
+        def trio(key, fmt):
+            return " / ".join(fmt.format(f4[k][key]) for k in FIG4_POLICIES)
+        head = f"Fig. 4, {reading} DLQR, first 5 steps, K1 / K4 / adaptive"
+        rows.append(f"| {head}: peak deviation from the nominal torque [N m] | K4 obviously "
+                    f"larger than K1; adaptive nearly the same as K1 | "
+                    f"{trio('peak_deviation', '{:.2f}')} |")
+        rows.append(f"| {head}: excess effort over nominal walking [N² m² s] | - | "
+                    f"{trio('excess_effort', '{:+.3f}')} |")
+        rows.append(f"| {head}: peak torque [N m] | - | {trio('peak_torque', '{:.2f}')} |")
+        paper_steps = " / ".join(str(p["steps_to_converge"][k]) for k in FIG4_POLICIES)
+        rows.append(f"| {head}: steps to converge | {paper_steps} | "
+                    f"{trio('steps_to_converge', '{}')} |")
     t = r["transition"]
     tc = t["transition controller"]
     rows.append(f"| steps to transit, gait 2 -> gait 1 (from the request) | "

@@ -265,13 +265,15 @@ class WalkResult:
 def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
          settings: StepSettings, requests: dict[int, tuple] | None = None,
          stop_when_converged: bool = False,
-         stop_on_violation: C.PhysicalLimits | None = None) -> WalkResult:
+         stop_on_violation: C.PhysicalLimits | None = None,
+         first: tuple[int, StepSettings] | None = None) -> WalkResult:
     """Walk up to ``steps`` steps from the pre-impact state x0 (step 1 starts at Delta(x0)).
 
     ``requests`` maps a step index k to ``request_transition`` arguments, made after step k
     ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends
     it. With ``stop_on_violation`` (the limits to judge by), the walk ends with the first
-    step that breaks a physical constraint.
+    step that breaks a physical constraint. ``first`` = (n, settings): the first n steps
+    are integrated with these settings instead (a denser record, say).
     """
     x = as_state(x0_minus, "initial state", NX)
     x_plus = sim.model.impact_map(x)
@@ -282,7 +284,8 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
     for k in range(0, steps + 1):
         if k > 0:
             plan = supervisor.plan_step(x)
-            rec = sim.simulate_step(x_plus, plan.output(x_plus), settings)
+            st = first[1] if first is not None and k <= first[0] else settings
+            rec = sim.simulate_step(x_plus, plan.output(x_plus), st)
             records.append(rec)
             plans.append(plan)
             if rec.fall:
