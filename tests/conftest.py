@@ -47,6 +47,20 @@ def published(spec):
 
 
 @pytest.fixture(scope="session")
+def demo_runs(tmp_path_factory):
+    """The demo scenario over ROS, twice: the first with its report, the second to compare."""
+    import rosutil
+    runs = []
+    for i in range(2):
+        out = tmp_path_factory.mktemp(f"demo{i}")
+        proc = rosutil.launch(out, extra=("--report",) if i == 0 else ())
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        runs.append(out)
+    assert rosutil.no_leftover_processes() == []
+    return runs
+
+
+@pytest.fixture(scope="session")
 def settings(params, library):
     """StepSettings.from_params for a gait of the library (by name), with overrides."""
     def make(gait: str = "gait1", **overrides) -> StepSettings:

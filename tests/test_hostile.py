@@ -45,11 +45,8 @@ def one_clean_line(proc, code=2, *fragments):
 
 
 @pytest.fixture(scope="module")
-def demo_log(tmp_path_factory):
-    out = tmp_path_factory.mktemp("hostile_demo")
-    proc = rosutil.launch(out)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out / "run.mcap"
+def demo_log(demo_runs):
+    return demo_runs[1] / "run.mcap"
 
 
 def steps_table(out: Path) -> list[tuple]:

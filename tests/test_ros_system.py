@@ -22,19 +22,6 @@ import rosutil
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope="module")
-def demo_runs(tmp_path_factory):
-    """The demo scenario, twice."""
-    runs = []
-    for i in range(2):
-        out = tmp_path_factory.mktemp(f"demo{i}")
-        proc = rosutil.launch(out, extra=("--report",))
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        runs.append(out)
-    assert rosutil.no_leftover_processes() == []
-    return runs
-
-
 def impacts(out):
     return [m.msg for m in read_log(out / "run.mcap").topic("/biped/impact")]
 

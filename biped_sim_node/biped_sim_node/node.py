@@ -25,6 +25,7 @@ try:
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
+    from biped_bringup import markers as M
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import lockstep_node, run_node
     from biped_core.constraints import PhysicalLimits
@@ -43,6 +44,7 @@ try:
     from biped_core.plant import Plant, TickResult
     from biped_core.records import IMPACT
     from biped_core.settings import StepSettings
+    from biped_core.world import WorldPlacement, body_points
     from biped_interfaces.msg import HybridState, ImpactEvent, SimStatus
     from biped_interfaces.srv import ApplyPush, ResetSimulation
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
@@ -82,6 +84,8 @@ class SimNode(Node):
         rate = param("control_rate", 0.0, "tick rate [Hz] (0: the parameter file's)")
         self.stats_file = param("stats_file", "", "write wall-clock timing statistics of the "
                                 "run (JSON) here when it ends ('' = none)")
+        self.markers_every = max(1, param("markers_every", 25, "publish /biped/markers every "
+                                          "n ticks (25: 40 Hz of simulated time at 1 kHz)"))
 
         self.params = load_params(params_file or None)
         self.library = load_library(library_file or None)
@@ -95,6 +99,10 @@ class SimNode(Node):
         self.pub_status = T.publisher(self, T.SIM_STATUS)
         self.pub_clock = T.publisher(self, T.CLOCK, lean=True)
         self.pub_joints = T.publisher(self, T.JOINT_STATES, lean=True)
+        self.pub_markers = T.publisher(self, T.MARKERS)
+        self.world = WorldPlacement()
+        self.label = ""                     # gait, mode, gain index: what GaitStatus says
+        T.subscription(self, T.GAIT_STATUS, self.on_gait_status)
         # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.SIM_NODE}_lockstep")
         T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True,
@@ -180,6 +188,11 @@ class SimNode(Node):
         self.tick_count = 0
         self.gait = gait
         self.running = True
+        self.world = WorldPlacement()
+        self.label = gait
+        stamp = T.to_stamp(self.plant.time)
+        self.pub_markers.publish(M.array([M.clear(stamp), M.ground(stamp),
+                                          M.footprint(stamp, self.world.footprints[0])]))
         self.publish_impact(0, x0, impact, None, reset_gait=gait)
         self.status(SimStatus.RUNNING)
         self.publish_state()
@@ -199,6 +212,8 @@ class SimNode(Node):
         self.pub_state.publish(msg)
         if self.tick_count % self.clock_every == 0 or msg.step_start:
             self.pub_clock.publish(Clock(clock=msg.header.stamp))
+        if self.tick_count % self.markers_every == 0:
+            self.publish_markers(p.x, msg.header.stamp)
         if self.tick_count % self.joint_state_every == 0:
             js = JointState(name=list(PHYSICAL_JOINTS))
             js.header.stamp = msg.header.stamp
@@ -262,7 +277,22 @@ class SimNode(Node):
             return
         self.publish_state()
 
+    def publish_markers(self, x, stamp, extra=()) -> None:
+        """The robot at state x of the current step (and ``extra`` markers)."""
+        text = f"{self.label}  step {self.plant.step}"
+        self.pub_markers.publish(M.array(
+            M.robot(stamp, self.world, body_points(self.plant.model, x), text) + list(extra)))
+
     def finish_impact(self, step, x_minus, impact, record) -> None:
+        # The robot at the impact, with its swing foot on the ground where the next step
+        # stands, and every footprint of the run so far.
+        stamp = T.to_stamp(self.plant.time)
+        placed = self.world
+        robot_at_impact = M.robot(stamp, placed, body_points(self.plant.model, x_minus),
+                                  f"{self.label}  step {step}")
+        placed.impact(impact.swing_foot, impact.swing_yaw)
+        self.pub_markers.publish(M.array(robot_at_impact + [M.ground(stamp)] + [
+            M.footprint(stamp, fp) for fp in placed.footprints]))
         self.publish_impact(step, x_minus, impact, record)
         if self.max_steps and step >= self.max_steps:
             self.end(SimStatus.STEP_LIMIT, f"walked {step} steps", step)
@@ -281,6 +311,11 @@ class SimNode(Node):
         self.round_trips.add(t0 - self.waiting_since)
         self.advance(np.asarray(msg.effort, dtype=float))
         self.tick_work.add(time.monotonic() - t0)
+
+    def on_gait_status(self, msg) -> None:
+        if msg.run_id == self.run_id:
+            mode = T.MSG_TO_MODE.get(int(msg.step_mode), "?")
+            self.label = f"{msg.current_gait}  {mode}  n = {msg.gain_index}"
 
     def on_fault(self, msg) -> None:
         if self.running and msg.run_id == self.run_id:

@@ -118,6 +118,7 @@ class GaitManagerNode(Node):
                          current_gait=s["gait"], target_gait=s["target"],
                          phase=T.PHASE_TO_MSG[s["phase"]], plan=s["hops"],
                          gain_policy=s["policy"], gain_index=s["gain_index"],
+                         step_mode=T.MODE_TO_MSG[s["mode"]],
                          error_norm=s["error_norm"], converged=s["converged"])
         if stamp is not None:
             msg.header.stamp = stamp

@@ -110,10 +110,19 @@ def qos_yaml(profiles) -> str:
     return yaml.safe_dump(out, sort_keys=False)
 
 
-def header_stamp_ns(data: bytes) -> int:
-    """The stamp that opens every recorded message (std_msgs/Header or Clock), from CDR."""
+def header_stamp_ns(data: bytes, in_sequence: bool = False) -> int:
+    """The stamp that opens a recorded message (std_msgs/Header or Clock), from its CDR;
+    with ``in_sequence`` (a MarkerArray), the stamp of the first element of the sequence
+    that opens it. ValueError for an empty sequence."""
     little = data[1] == 1               # encapsulation CDR_LE = 0x0001
-    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    fmt = "<" if little else ">"
+    offset = 4
+    if in_sequence:
+        (n,) = struct.unpack_from(fmt + "I", data, offset)
+        if n == 0:
+            raise ValueError("an empty array carries no stamp")
+        offset += 4
+    sec, nsec = struct.unpack_from(fmt + "iI", data, offset)
     return sec * 1_000_000_000 + nsec
 
 
@@ -177,7 +186,7 @@ class RecorderNode(Node):
         """Log one message at its stamp; a message whose stamp cannot be a log time (a
         negative or truncated stamp) is counted, reported and left out."""
         try:
-            t = header_stamp_ns(data)
+            t = header_stamp_ns(data, topic.stamp_in_sequence)
             if not 0 <= t < 2 ** 63:
                 raise ValueError(f"stamp {t} ns is not a valid log time")
         except (struct.error, ValueError, IndexError) as exc:

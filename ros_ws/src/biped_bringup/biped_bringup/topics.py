@@ -27,6 +27,11 @@ QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+# Markers: a viewer that joins late still gets the last impact's message, which holds every
+# footprint of the run (the robot alone is sent some ten times between impacts).
+QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -37,6 +42,7 @@ class Topic:
     name: str
     type_name: str          # "pkg/msg/Type"
     qos: QoSProfile
+    stamp_in_sequence: bool = False     # the stamp is that of the first element (an array)
 
     @property
     def msg_class(self):
@@ -54,9 +60,11 @@ STEP_COMMAND = Topic("/biped/step_command", "biped_interfaces/msg/StepCommand", 
 GAIT_STATUS = Topic("/biped/gait_status", "biped_interfaces/msg/GaitStatus", QOS_LATCHED)
 SIM_STATUS = Topic("/biped/status", "biped_interfaces/msg/SimStatus", QOS_LATCHED)
 FAULT = Topic("/biped/fault", "biped_interfaces/msg/Fault", QOS_LATCHED)
+MARKERS = Topic("/biped/markers", "visualization_msgs/msg/MarkerArray", QOS_MARKERS,
+                stamp_in_sequence=True)
 
 ALL_TOPICS = (CLOCK, JOINT_STATES, STATE, TORQUE, IMPACT, STEP_COMMAND, GAIT_STATUS, SIM_STATUS,
-              FAULT)
+              FAULT, MARKERS)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 SIM_NODE = "biped_sim_node"

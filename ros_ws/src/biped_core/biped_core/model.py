@@ -151,6 +151,7 @@ class ImpactResult:
     kinetic_energy_after: float
     liftoff_velocity: float     # vertical velocity of the old stance foot after impact [m/s]
     swing_foot: np.ndarray      # swing-foot position at impact [m]: step length x, width y
+    swing_yaw: float = 0.0      # yaw of the swing shin at impact [rad]: the new stance's heading
 
     @property
     def kinetic_energy_ratio(self) -> float:
@@ -273,7 +274,7 @@ class BipedModel:
         foot = self.ext_data.oMf[self._frame_ext].translation.copy()
         omega = pin.getFrameVelocity(self.ext, self.ext_data, self._frame_ext,
                                      pin.LOCAL_WORLD_ALIGNED).angular
-        _, pitch, roll = shin_angles(R)
+        yaw, pitch, roll = shin_angles(R)
         _, dpitch, droll = shin_rate_map(R) @ omega
         q_new = np.concatenate([[pitch, roll], q[SWAP_ACTUATED]])
         dq_new = np.concatenate([[dpitch, droll], dqe_plus[4:][SWAP_ACTUATED]])
@@ -283,7 +284,7 @@ class BipedModel:
             x_plus=x_plus, dqe_plus=dqe_plus, impulse=impulse,
             kinetic_energy_before=float(0.5 * dqe @ De @ dqe),
             kinetic_energy_after=float(0.5 * dqe_plus @ De @ dqe_plus),
-            liftoff_velocity=float(dqe_plus[2]), swing_foot=foot)
+            liftoff_velocity=float(dqe_plus[2]), swing_foot=foot, swing_yaw=yaw)
 
     def impact_map(self, x_minus: np.ndarray) -> np.ndarray:
         """The impact map Delta = Psi * Delta_1^2 of eq. (7): x^+ = Delta(x^-)."""

@@ -5,7 +5,8 @@ step by the physical constraints of ``constraints`` (with the limits of the para
 from the margins the simulator recorded in each ImpactEvent.
 
 Writes ``summary.json``, ``steps.md`` (the per-step table), ``phase_portraits.png``,
-``torques.png`` and ``convergence.png``.
+``torques.png`` (the physical joints, with the step boundaries), ``convergence.png``,
+``footprints.png`` and ``walk.gif`` (``animation``).
 """
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from . import constraints as C
+from .animation import logged_walk, physical_torques, plot_torques, write_footprints, write_walk_gif
 from .mcaplog import Log, read_log
+from .model import BipedModel
 from .modes import StepMode
 from .serialize import plain
 from .supervisor import first_below
@@ -90,7 +93,8 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _figures(log: Log, rows: list[dict], out: Path) -> None:
+def _figures(log: Log, rows: list[dict], out: Path, params) -> int:
+    """The report's figures; returns the number of frames of walk.gif."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -115,22 +119,17 @@ def _figures(log: Log, rows: list[dict], out: Path) -> None:
         fig.tight_layout()
         fig.savefig(out / "phase_portraits.png", dpi=110)
         plt.close(fig)
-    if torques:
-        t = np.array([_stamp(c) for c in torques]) - t0
-        U = np.array([list(c.effort) for c in torques])
-        fig, axes = plt.subplots(6, 1, figsize=(10, 11), sharex=True)
-        for j, ax in enumerate(axes):
-            ax.plot(t, U[:, j], lw=0.7)
-            ax.set_ylabel(f"u{j + 3} [N m]")
-            ax.grid(alpha=0.3)
-            for r in rows:
-                if r["mode"] != "event":
-                    ax.axvline(r["time"] - t0, color="r", lw=0.6, alpha=0.5)
-        axes[-1].set_xlabel("simulation time [s]")
-        fig.suptitle("Torques (red lines: end of a transition step)")
-        fig.tight_layout()
-        fig.savefig(out / "torques.png", dpi=110)
-        plt.close(fig)
+    commands = {m.step_index: m for m in run_messages(log, "/biped/step_command", run)}
+    model = BipedModel(params.robot)
+    walk = logged_walk(model, states, impacts, commands)
+    if torques and states:
+        t, U = physical_torques(walk, torques, t0)
+        plot_torques(walk, t, U, out / "torques.png")
+    if states:
+        write_footprints(walk, out / "footprints.png")
+        frames = write_walk_gif(model, walk, out / "walk.gif")
+    else:
+        frames = 0
     errs = [(r["step"], r["error_norm"]) for r in rows if r["error_norm"]]
     if errs:
         fig, ax = plt.subplots(figsize=(8, 4))
@@ -141,6 +140,7 @@ def _figures(log: Log, rows: list[dict], out: Path) -> None:
         fig.tight_layout()
         fig.savefig(out / "convergence.png", dpi=110)
         plt.close(fig)
+    return frames
 
 
 def build_report(log_path: str | Path, out: str | Path, params) -> dict:
@@ -181,5 +181,6 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     (out / "steps.md").write_text(format_table(rows) + "\n")
-    _figures(log, rows, out)
+    summary["walk_gif_frames"] = _figures(log, rows, out, params)
+    (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     return summary

@@ -95,6 +95,7 @@ class GaitSupervisor:
         self.next_step = 1
         self.first_transition_step = -1
         self.last_error = float("nan")
+        self.last_mode = StepMode.EVENT
         self.converged = False
 
     @classmethod
@@ -207,6 +208,7 @@ class GaitSupervisor:
             plan = StepPlan(k, self.gait, StepMode.EVENT, n, beta, self.x_desired(self.gait),
                             None, err)
         self.next_step = k + 1
+        self.last_mode = plan.mode
         return plan
 
     def _hop_plan(self, k: int, x_prev: np.ndarray) -> StepPlan:
@@ -236,6 +238,7 @@ class GaitSupervisor:
         return {"gait": self.gait, "target": self.target or self.gait, "phase": self.phase,
                 "gain_index": self.scheduler.index if self.policy != NO_FEEDBACK else 0,
                 "error_norm": self.last_error, "converged": self.converged,
+                "mode": self.last_mode,
                 "policy": self.policy, "hops": list(self.hops)}
 
 

@@ -12,5 +12,6 @@ uint8 phase
 string[] plan                # gaits still to visit, in order (multi-hop transitions)
 string gain_policy           # adaptive | K1..K4 | none
 uint8 gain_index             # n_k
+uint8 step_mode              # StepCommand.MODE_* of the step about to be walked
 float64 error_norm           # ||x_k - x*|| [rad, rad/s]
 bool converged               # error_norm below the convergence tolerance

@@ -1,0 +1,103 @@
+"""The robot as visualization_msgs/MarkerArray in frame ``world``, for Foxglove and RViz.
+
+Namespaces: ``links`` (the five links and the pelvis, a line list), ``masses`` (the point
+masses), ``feet`` (id 0 the stance foot, id 1 the swing foot), ``footprints`` (one per
+step, id = the step standing on it), ``ground`` and ``text`` (gait, mode, gain index, step).
+The world placement is ``biped_core.world``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from biped_core.world import LINKS, MASSES, Footprint, WorldPlacement
+
+FRAME = "world"
+LINK_WIDTH = 0.02           # [m]
+MASS_SCALE = {"torso": 0.09}
+MASS_DEFAULT = 0.05         # [m] sphere diameter of a leg mass
+FOOT = 0.04                 # [m] sphere diameter of a foot
+FOOTPRINT = (0.10, 0.05, 0.002)   # [m] length, width, thickness; centred on the ground
+GROUND = (200.0, 8.0, 0.002)
+
+STANCE_COLOUR = (0.1, 0.7, 0.2, 1.0)
+SWING_COLOUR = (1.0, 0.55, 0.0, 1.0)
+LEFT_COLOUR = (0.2, 0.4, 0.9, 0.8)
+RIGHT_COLOUR = (0.9, 0.2, 0.2, 0.8)
+
+
+def _colour(rgba) -> ColorRGBA:
+    return ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _point(v) -> Point:
+    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _marker(stamp, ns: str, mid: int, kind: int) -> Marker:
+    m = Marker(ns=ns, id=mid, type=kind, action=Marker.ADD)
+    m.header.frame_id = FRAME
+    m.header.stamp = stamp
+    m.pose.orientation.w = 1.0
+    return m
+
+
+def robot(stamp, world: WorldPlacement, points: dict[str, np.ndarray], text: str) -> list[Marker]:
+    """Links, masses, the two feet and the text, at the model points of the current step."""
+    wp = {k: world.to_world(v) for k, v in points.items()}
+    links = _marker(stamp, "links", 0, Marker.LINE_LIST)
+    links.scale.x = LINK_WIDTH
+    links.color = _colour((0.3, 0.3, 0.35, 1.0))
+    links.points = [_point(wp[n]) for pair in LINKS for n in pair]
+    masses = _marker(stamp, "masses", 0, Marker.SPHERE_LIST)
+    masses.scale.x = masses.scale.y = masses.scale.z = MASS_DEFAULT
+    masses.color = _colour((0.15, 0.15, 0.2, 1.0))
+    masses.points = [_point(wp[n]) for n in MASSES]
+    masses.colors = [_colour((0.5, 0.1, 0.6, 1.0) if n == "torso" else (0.15, 0.15, 0.2, 1.0))
+                     for n in MASSES]
+    out = [links, masses]
+    for mid, name, colour in ((0, "foot_st", STANCE_COLOUR), (1, "foot_sw", SWING_COLOUR)):
+        f = _marker(stamp, "feet", mid, Marker.SPHERE)
+        f.pose.position = _point(wp[name])
+        f.scale.x = f.scale.y = f.scale.z = FOOT
+        f.color = _colour(colour)
+        out.append(f)
+    t = _marker(stamp, "text", 0, Marker.TEXT_VIEW_FACING)
+    t.pose.position = _point(wp["torso"] + np.array([0.0, 0.0, 0.25]))
+    t.scale.z = 0.06
+    t.color = _colour((0.0, 0.0, 0.0, 1.0))
+    t.text = text
+    out.append(t)
+    return out
+
+
+def footprint(stamp, fp: Footprint) -> Marker:
+    m = _marker(stamp, "footprints", fp.step, Marker.CUBE)
+    m.pose.position = _point(fp.position)
+    m.pose.orientation.z = float(np.sin(fp.heading / 2))
+    m.pose.orientation.w = float(np.cos(fp.heading / 2))
+    m.scale.x, m.scale.y, m.scale.z = FOOTPRINT
+    m.color = _colour(LEFT_COLOUR if fp.left else RIGHT_COLOUR)
+    return m
+
+
+def ground(stamp) -> Marker:
+    m = _marker(stamp, "ground", 0, Marker.CUBE)
+    m.pose.position.x = GROUND[0] / 2 - 5.0
+    m.pose.position.z = -GROUND[2] / 2 - 0.0005     # just below the footprints' tops
+    m.scale.x, m.scale.y, m.scale.z = GROUND
+    m.color = _colour((0.85, 0.85, 0.8, 1.0))
+    return m
+
+
+def clear(stamp) -> Marker:
+    """DELETEALL: a new run starts with no footprints of the last."""
+    m = _marker(stamp, "", 0, Marker.CUBE)
+    m.action = Marker.DELETEALL
+    return m
+
+
+def array(markers: list[Marker]) -> MarkerArray:
+    return MarkerArray(markers=markers)

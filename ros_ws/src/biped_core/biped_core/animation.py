@@ -1,0 +1,199 @@
+"""The walk of a logged run, drawn from the log alone: ``walk.gif`` (a 3D animation, the
+camera following the robot), ``footprints.png`` (the foot placements seen from above) and
+the torques of the physical joints with the step boundaries.
+
+The robot is placed in the world as the simulator's markers place it (``world``), from the
+logged states and impacts; the robot model (the parameter file's) gives the points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .model import NQ, PHYSICAL_JOINTS, BipedModel, physical_joints
+from .world import LINKS, MASSES, Footprint, WorldPlacement, body_points
+
+FPS = 10                    # frames per second of simulated time
+MAX_FRAMES = 240
+PALETTE_COLOURS = 48
+GAIT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@dataclass
+class LoggedWalk:
+    """States, placements and footprints of one logged run."""
+
+    t: np.ndarray                   # (N,) tick times [s], from the run's start
+    steps: np.ndarray               # (N,) step index of each state
+    x: np.ndarray                   # (N, 16)
+    stance: np.ndarray              # (N,) physical stance leg
+    placements: dict[int, tuple[np.ndarray, np.ndarray]]   # step -> (p, L)
+    footprints: list[Footprint]
+    impact_times: list[float]
+    gait_of_step: dict[int, str]
+    transition_steps: set[int]
+
+
+def logged_walk(model: BipedModel, states: list, impacts: list, commands: dict) -> LoggedWalk:
+    """Rebuild the world placement of a run from its HybridStates, ImpactEvents (step 0 the
+    reset) and StepCommands (by step index)."""
+    t0 = _stamp(impacts[0]) if impacts else (_stamp(states[0]) if states else 0.0)
+    world = WorldPlacement()
+    placements = {1: (world.p.copy(), world.L.copy())}
+    for ev in impacts:
+        if ev.step_index == 0:
+            continue
+        imp = model.impact(np.asarray(ev.pre_impact_state, dtype=float))
+        world.impact(imp.swing_foot, imp.swing_yaw)
+        placements[world.step] = (world.p.copy(), world.L.copy())
+    t = np.array([_stamp(s) - t0 for s in states])
+    return LoggedWalk(
+        t=t, steps=np.array([s.step_index for s in states]),
+        x=np.array([np.concatenate([s.q, s.dq]) for s in states]) if states
+        else np.zeros((0, 2 * NQ)),
+        stance=np.array([s.stance_leg for s in states]), placements=placements,
+        footprints=list(world.footprints),
+        impact_times=[_stamp(ev) - t0 for ev in impacts if ev.step_index > 0],
+        gait_of_step={k: c.gait for k, c in commands.items()},
+        transition_steps={k for k, c in commands.items() if c.mode == 1})
+
+
+def _world_points(model: BipedModel, walk: LoggedWalk, i: int) -> dict[str, np.ndarray]:
+    p, L = walk.placements.get(int(walk.steps[i]), walk.placements[max(walk.placements)])
+    return {k: p + v @ L.T for k, v in body_points(model, walk.x[i]).items()}
+
+
+def write_walk_gif(model: BipedModel, walk: LoggedWalk, path: Path) -> int:
+    """The animation, one frame every 1/FPS s of simulated time (at most MAX_FRAMES);
+    returns the number of frames. Drawn by matplotlib, encoded by Pillow."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+    if len(walk.t) == 0:
+        return 0
+    times = np.arange(walk.t[0], walk.t[-1], 1.0 / FPS)
+    if len(times) > MAX_FRAMES:
+        times = np.linspace(walk.t[0], walk.t[-1], MAX_FRAMES)
+    frames = np.searchsorted(walk.t, times).clip(0, len(walk.t) - 1)
+    gaits = sorted(set(walk.gait_of_step.values()))
+    colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
+    fig = plt.figure(figsize=(5.6, 3.6), dpi=72)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 0.92), projection="3d")
+
+    def draw(i):
+        ax.cla()
+        pts = _world_points(model, walk, i)
+        k = int(walk.steps[i])
+        centre = pts["hip_mid"]
+        ax.set_xlim(centre[0] - 0.6, centre[0] + 0.6)
+        ax.set_ylim(centre[1] - 0.45, centre[1] + 0.45)
+        ax.set_zlim(0.0, 0.65)
+        ax.set_box_aspect((1.2, 0.9, 0.65), zoom=1.25)
+        ax.view_init(elev=12, azim=-70)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(False)
+        for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
+            pane.fill = False
+        for fp in walk.footprints:
+            if fp.step <= k and abs(fp.position[0] - centre[0]) < 0.8:
+                ax.scatter(*fp.position, marker="s", s=40,
+                           color=colour.get(walk.gait_of_step.get(fp.step), "k"))
+        for a, b in LINKS:
+            ax.plot(*np.transpose([pts[a], pts[b]]), color="0.25", lw=2.5)
+        ax.scatter(*np.transpose([pts[n] for n in MASSES]), color="purple", s=25)
+        ax.scatter(*pts["foot_st"], color="green", s=30)
+        ax.scatter(*pts["foot_sw"], color="darkorange", s=30)
+        gait = walk.gait_of_step.get(k, "?")
+        fig.suptitle(f"{gait}, step {k}{' (transition)' if k in walk.transition_steps else ''}"
+                     f", t = {walk.t[i]:.2f} s", fontsize=10, y=0.97)
+
+    images = []
+    for i in frames:
+        draw(i)
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB"))
+    plt.close(fig)
+    # One palette for every frame keeps the file small; Pillow encodes the GIF.
+    palette = images[len(images) // 2].quantize(colors=PALETTE_COLOURS)
+    frames_p = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+    frames_p[0].save(path, save_all=True, append_images=frames_p[1:], loop=0,
+                     duration=int(1000 / FPS), optimize=True)
+    return len(frames_p)
+
+
+def write_footprints(walk: LoggedWalk, path: Path) -> None:
+    """The footprints from above, coloured by the gait walked on them, transitions marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    gaits = sorted(set(walk.gait_of_step.values()))
+    colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    for fp in walk.footprints:
+        g = walk.gait_of_step.get(fp.step)
+        ax.scatter(fp.position[0], fp.position[1], marker="s", s=60,
+                   color=colour.get(g, "k"), label=g)
+        if fp.step in walk.transition_steps:
+            ax.scatter(fp.position[0], fp.position[1], marker="o", s=220, facecolors="none",
+                       edgecolors="red", lw=1.5, label="transition step")
+        ax.annotate(str(fp.step), fp.position[:2], textcoords="offset points", xytext=(0, 7),
+                    ha="center", fontsize=7)
+    handles, labels = ax.get_legend_handles_labels()
+    uniq = dict(zip(labels, handles))
+    ax.legend(uniq.values(), uniq.keys(), fontsize=8, loc="upper left",
+              bbox_to_anchor=(1.01, 1.0))
+    ys = [fp.position[1] for fp in walk.footprints] or [0.0]
+    ax.set_ylim(min(ys) - 0.12, max(ys) + 0.12)
+    ax.set_xlabel("x [m] (walking direction)")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.set_title("Footprints (the step standing on each), coloured by gait")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def physical_torques(walk: LoggedWalk, torques: list, t0: float):
+    """(t, U): the torque commands as torques of the physical joints (right/left hip roll,
+    hip pitch, knee), by the stance leg of the state each answers."""
+    stance_at = {round(float(walk.t[i] + t0), 9): (walk.x[i], int(walk.stance[i]))
+                 for i in range(len(walk.t))}
+    ts, us = [], []
+    for c in torques:
+        t = _stamp(c)
+        xs = stance_at.get(round(t, 9))
+        if xs is None:
+            continue
+        _, _, eff = physical_joints(xs[0][:NQ], xs[0][NQ:], np.asarray(c.effort), xs[1])
+        ts.append(t - t0)
+        us.append(eff[:6])
+    return np.array(ts), np.array(us).reshape(-1, 6)
+
+
+def plot_torques(walk: LoggedWalk, t: np.ndarray, U: np.ndarray, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(6, 1, figsize=(10, 11), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(t, U[:, j], lw=0.7)
+        ax.set_ylabel(f"{PHYSICAL_JOINTS[j].replace('_', ' ')}\n[N m]", fontsize=8)
+        ax.grid(alpha=0.3)
+        for k, ti in enumerate(walk.impact_times, 1):
+            ax.axvline(ti, color="r" if k + 1 in walk.transition_steps else "0.6",
+                       lw=0.9 if k + 1 in walk.transition_steps else 0.4)
+    axes[-1].set_xlabel("simulation time [s] (grey: impacts; red: the start of a transition "
+                        "step)")
+    fig.suptitle("Torques of the physical joints")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,129 @@
+"""Seeing the robot walk: /biped/markers in every log, and the report's animation."""
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from biped_core.mcaplog import read_log
+from biped_core.model import BipedModel
+from biped_core.world import WorldPlacement, body_points
+
+from conftest import ROOT
+
+pytestmark = pytest.mark.ros
+TOPIC = "/biped/markers"
+
+
+def stamp(msg) -> float:
+    """A message's stamp; a MarkerArray's is its first marker's."""
+    h = msg.markers[0].header if hasattr(msg, "markers") else msg.header
+    return h.stamp.sec + 1e-9 * h.stamp.nanosec
+
+
+def by_ns(msg, ns: str) -> list:
+    return [m for m in msg.markers if m.ns == ns]
+
+
+@pytest.fixture(scope="module")
+def log(demo_runs):
+    return demo_runs[0] / "run.mcap"
+
+
+def test_markers_decode_with_three_readers(log):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        decoded = [d for _s, _c, _m, d in reader.iter_decoded_messages(topics=[TOPIC])]
+        schema = next(s for s in reader.get_summary().schemas.values()
+                      if s.name == "visualization_msgs/msg/MarkerArray")
+    assert decoded and schema.encoding == "ros2msg"
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    with AnyReader([Path(log)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        cons = [c for c in r.connections if c.topic == TOPIC]
+        assert cons and cons[0].msgtype == "visualization_msgs/msg/MarkerArray"
+        independent = [r.deserialize(raw, c.msgtype) for c, _t, raw in r.messages(cons)]
+    ours = [m.msg for m in read_log(log).topic(TOPIC)]
+    assert len(decoded) == len(independent) == len(ours)
+    a, b = decoded[-1].markers[0], independent[-1].markers[0]
+    assert (a.ns, a.id, a.type) == (b.ns, b.id, b.type)
+    sim = [m.msg for m in read_log(log).topic("/biped/impact")]
+    seconds = stamp(sim[-1]) - stamp(sim[0])
+    assert len(ours) / seconds >= 20.0
+    # logged at simulated time: each message's log time is its first marker's stamp
+    for m in read_log(log).topic(TOPIC):
+        assert m.log_time == round(stamp(m.msg) * 1e9)
+
+
+def test_footprints_walk_forward_a_step_at_a_time_on_alternate_sides(log):
+    msgs = [m.msg for m in read_log(log).topic(TOPIC)]
+    impacts = [m.msg for m in read_log(log).topic("/biped/impact")]
+    assert any(by_ns(m, "links") for m in msgs)
+    last = max(msgs, key=lambda m: len(by_ns(m, "footprints")))
+    fps = sorted(by_ns(last, "footprints"), key=lambda m: m.id)
+    assert len(fps) >= len(impacts) - 2
+    pos = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in fps])
+    assert np.all(np.abs(pos[:, 2]) < 1e-3)
+    assert [m.id for m in fps] == list(range(1, len(fps) + 1))
+    # Each footprint is a step length ahead of the last one of the same foot, half of it
+    # ahead of the other foot's, and on the other side of the walking line.
+    step_lengths = np.linalg.norm(pos[2:, :2] - pos[:-2, :2], axis=1) / 2
+    assert np.all((0.08 <= step_lengths) & (step_lengths <= 0.26)), step_lengths
+    assert np.all(np.diff(pos[:, 0]) > 0.04)
+    side = np.sign(pos[1:, 1] - pos[:-1, 1])
+    assert np.all(side[1:] == -side[:-1])
+
+
+def test_at_each_impact_the_swing_foot_marker_is_where_the_model_puts_it(log, params):
+    lg = read_log(log)
+    msgs = [m.msg for m in lg.topic(TOPIC)]
+    impacts = [m.msg for m in lg.topic("/biped/impact") if m.msg.step_index > 0]
+    model = BipedModel(params.robot)
+    world = WorldPlacement()
+    by_time = {round(stamp(m), 9): m for m in msgs if by_ns(m, "footprints")}
+    checked = 0
+    for ev in impacts:
+        x = np.asarray(ev.pre_impact_state)
+        expected = world.to_world(body_points(model, x)["foot_sw"])
+        imp = model.impact(x)
+        world.impact(imp.swing_foot, imp.swing_yaw)
+        m = by_time.get(round(stamp(ev), 9))
+        assert m is not None, ev.step_index
+        swing = next(f for f in by_ns(m, "feet") if f.id == 1)
+        got = np.array([swing.pose.position.x, swing.pose.position.y, swing.pose.position.z])
+        assert abs(got[2]) < 1e-6
+        assert np.max(np.abs(got - expected)) < 1e-6
+        checked += 1
+    assert checked == len(impacts) == 20
+
+
+def test_the_report_animates_the_walk(demo_runs):
+    from PIL import Image
+    out = demo_runs[0] / "report"
+    with Image.open(out / "walk.gif") as gif:
+        assert gif.n_frames >= 50
+    with Image.open(out / "footprints.png") as png:
+        assert png.size[0] > 200
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["walk_gif_frames"] >= 50
+
+
+def test_the_foxglove_layout_shows_the_markers():
+    layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+    text = json.dumps(layout)
+    assert "/biped/markers" in text and "/biped/torque_command" in text
+    assert "/biped/gait_status" in text
+    assert set(layout) >= {"configById", "layout"}
+
+
+def test_a_report_from_the_command_line_writes_the_animation(log, tmp_path):
+    proc = subprocess.run(["biped", "report", str(log), "--out", str(tmp_path), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "walk.gif").stat().st_size > 10_000
