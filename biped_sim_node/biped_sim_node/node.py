@@ -122,6 +122,7 @@ class SimNode(Node):
         self.waiting_since = time.monotonic()
         self.round_trips = Stats()        # state published -> its torque received [s]
         self.tick_work = Stats()          # integration and publishing of one tick [s]
+        self.marker_work = Stats()        # building and publishing the robot's markers [s]
         self.run_wall_start = time.monotonic()
         self.run_sim_start = 0.0
         self.tick_count = 0
@@ -185,6 +186,7 @@ class SimNode(Node):
         self.run_sim_start = self.plant.time
         self.round_trips.clear()
         self.tick_work.clear()
+        self.marker_work.clear()
         self.tick_count = 0
         self.gait = gait
         self.running = True
@@ -279,9 +281,11 @@ class SimNode(Node):
 
     def publish_markers(self, x, stamp, extra=()) -> None:
         """The robot at state x of the current step (and ``extra`` markers)."""
+        t0 = time.monotonic()
         text = f"{self.label}  step {self.plant.step}"
         self.pub_markers.publish(M.array(
             M.robot(stamp, self.world, body_points(self.plant.model, x), text) + list(extra)))
+        self.marker_work.add(time.monotonic() - t0)
 
     def finish_impact(self, step, x_minus, impact, record) -> None:
         # The robot at the impact, with its swing foot on the ground where the next step
@@ -348,7 +352,9 @@ class SimNode(Node):
                  "real_time_factor": (self.plant.time - self.run_sim_start) / wall,
                  "tick_round_trip_us_median": 1e6 * self.round_trips.median(),
                  "tick_work_us_median": 1e6 * self.tick_work.median(),
-                 "ros_tick_us": 1e6 * (self.round_trips.median() + self.tick_work.median())}
+                 "ros_tick_us": 1e6 * (self.round_trips.median() + self.tick_work.median()),
+                 "markers_publish_us_median": 1e6 * self.marker_work.median(),
+                 "markers_every_ticks": self.markers_every}
         try:
             with open(self.stats_file, "w") as f:
                 json.dump(stats, f, indent=2)

@@ -329,6 +329,9 @@ def ros_bench(scenario: Path | None = None, runs: int = 3) -> dict:
             "ros_tick_over_floor": median("ros_tick_us") / floor,
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in all_stats],
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
+            "ros_markers_publish_us": median("markers_publish_us_median"),
+            "ros_markers_us_per_tick": median("markers_publish_us_median")
+            / all_stats[0]["markers_every_ticks"],
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_ticks": all_stats[0]["ticks"]}
 
