@@ -86,9 +86,18 @@ def cmd_launch(args) -> int:
     from biped_bringup.launcher import Client, System, run_scenario
     from biped_bringup.scenario import Scenario, load_scenario
     from biped_core.errors import BipedError
+    from biped_core.library import load_library
+    from biped_core.params import load_params
     from biped_core.paths import output_dir
-
     scenario = load_scenario(args.scenario) if args.scenario else None
+    files = {}
+    if args.params:
+        load_params(args.params)                        # bad input ends here, in one line
+        files["params_file"] = str(Path(args.params).resolve())
+    if args.library:
+        library = load_library(args.library)
+        files["library_file"] = str(Path(args.library).resolve())
+        library.gait((scenario or Scenario()).gait)
     out = output_dir(args.out or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"),
                      "run folder")
     lock = claim(_requested_domain(args))
@@ -100,8 +109,9 @@ def cmd_launch(args) -> int:
         T.SIM_NODE: {"autostart": False, "gait": sc.gait, "realtime": sc.realtime,
                      "max_steps": sc.steps if scenario else 0,
                      "breakpoints": sc.breakpoints or [0],
-                     "stats_file": str((out / "sim_stats.json").resolve())},
-        T.MANAGER_NODE: {"gain_policy": sc.policy},
+                     "stats_file": str((out / "sim_stats.json").resolve()), **files},
+        T.MANAGER_NODE: {"gain_policy": sc.policy, **files},
+        T.CONTROLLER_NODE: {k: v for k, v in files.items() if k == "params_file"},
     }
     _say(f"biped-ros: ROS_DOMAIN_ID={domain}, localhost discovery; output in {out}/")
     if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
@@ -139,7 +149,7 @@ def cmd_launch(args) -> int:
             if name not in failure:
                 _say(f"biped-ros: {system.death(name, code, ' at the stop')}", err=True)
     if args.report and system.record and system.log_path.is_file():
-        failure = report(system.log_path, out, failure)
+        failure = report(system.log_path, out, failure, args.params)
     if failure is not None:
         _say(f"biped-ros: the run failed: {failure}", err=True)
         return 1
@@ -189,13 +199,14 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
             return f"{STATUS_NAMES.get(st.status, st.status)}: {st.reason}"
 
 
-def report(log_path: Path, out: Path, failure: str | None) -> str | None:
+def report(log_path: Path, out: Path, failure: str | None,
+           params: str | None = None) -> str | None:
     """Build the run's report from its log; a damaged log is a failure of its own."""
     from biped_core.errors import BipedError
     from biped_core.params import load_params
     from biped_core.report import build_report, format_table
     try:
-        summary = build_report(log_path, out / "report", load_params())
+        summary = build_report(log_path, out / "report", load_params(params))
     except BipedError as exc:
         return failure or f"no report: {exc}"
     _say(format_table(summary["steps_table"]))
@@ -379,6 +390,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "ROS_DOMAIN_ID, or else a free one, printed)")
     p.add_argument("--report", action="store_true", help="build the report from the log")
     p.add_argument("--no-record", action="store_true")
+    p.add_argument("--library", help="gait library of the simulator and the gait manager "
+                                     "(default: the shipped one)")
+    p.add_argument("--params", help="robot parameter file of every node (default: the "
+                                    "shipped robot.yaml)")
     p.set_defaults(func=cmd_launch)
     p = sub.add_parser("transition", help="request a transition to GAIT")
     p.add_argument("gait")

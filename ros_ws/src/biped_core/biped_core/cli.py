@@ -14,7 +14,7 @@ from pathlib import Path
 
 from . import analysis, experiments, robustness
 from .errors import BipedError
-from .library import DEFAULT_LIBRARY_FILE, load_library, save_library
+from .library import load_library, save_library
 from .modes import SimMode
 from .params import load_params
 from .paths import output_dir, output_file, paper_experiment
@@ -30,6 +30,18 @@ def _emit(data: dict, as_json: bool, text=None) -> None:
     else:
         for k, v in plain(data).items():
             print(f"{k}: {v}")
+
+
+def _design_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", help="library file to write (default: the --library file, or "
+                                 "gait_library.yaml here; never the shipped library)")
+    p.add_argument("--maxiter", type=int, default=80, help="SLSQP iterations per start")
+    p.add_argument("--restarts", type=int, default=2, help="SLSQP restarts per start")
+    p.add_argument("--box-scale", type=float, help="search box around the start, as a "
+                                                   "fraction of the default one")
+    p.add_argument("--transition-maxiter", type=int, default=300,
+                   help="evaluations per phase of each transition design")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -81,32 +93,91 @@ def cmd_gait_check(args) -> None:
     _emit(analysis.gait_check(params, lib, args.gait), args.json)
 
 
+def _library_out(args) -> Path:
+    """Where a command that changes a library writes it: ``--out``; else the ``--library``
+    file, unless that is the package's shipped data; else ``gait_library.yaml`` here (never
+    over an existing file that was not read). Checked before the work starts."""
+    from .paths import in_package_data
+    if args.out:
+        p = Path(args.out)
+    elif args.library and not in_package_data(args.library):
+        p = Path(args.library)
+    else:
+        p = Path.cwd() / "gait_library.yaml"
+        if p.exists():
+            raise BipedError(f"{p} exists and was not read: pass --library {p.name} to add "
+                             f"to it, or --out to name another file")
+    return output_file(p, "library file")
+
+
+def _say(args):
+    return (lambda m: print(m, file=sys.stderr)) if not getattr(args, "quiet", False) else None
+
+
+def _design_counts(args) -> None:
+    _count(args.maxiter, "--maxiter", MAX_STEPS)
+    _count(args.restarts + 1, "--restarts + 1", 100)
+    _count(args.transition_maxiter, "--transition-maxiter", MAX_STEPS)
+    if args.box_scale is not None and not 0 < args.box_scale <= 10:
+        raise BipedError("--box-scale must lie in (0, 10]")
+
+
 def cmd_gait_design(args) -> None:
-    from .gait_design import GaitSpec
-    from .library_build import design_library_gait
+    from .library_add import add_gait
     params, lib = _load(args)
-    if args.name in lib.gaits and not args.replace:
-        raise BipedError(f"the library already has a gait {args.name!r} (use --replace)")
-    if not 0.05 <= args.step_length <= 0.35:
-        raise BipedError("--step-length must lie in [0.05, 0.35] m for this robot")
-    names = args.starts or sorted({"gait1", "gait2", min(
-        lib.gaits, key=lambda n: abs(lib.gaits[n].step_length - args.step_length))} &
-        set(lib.gaits))
-    starts = [lib.gait(n).x_star for n in names]
-    spec = GaitSpec.from_params(params, args.step_length, lib.gait(names[0]).step_duration,
-                                args.speed, args.torque_bound)
-    out = output_file(args.out or args.library or DEFAULT_LIBRARY_FILE, "library file")
-    say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
-    gait = design_library_gait(params, args.name, spec, starts, names, say=say)
-    lib.gaits[args.name] = gait
+    _design_counts(args)
+    out = _library_out(args)
+    if args.name in lib.gaits:
+        if not args.replace:
+            raise BipedError(f"the library already has a gait {args.name!r} (use --replace)")
+        lib.gaits.pop(args.name)
+        lib.transitions = {k: v for k, v in lib.transitions.items() if args.name not in k}
+    added = add_gait(params, lib, args.name, args.step_length, args.speed, args.starts,
+                     args.torque_bound, maxiter=args.maxiter, restarts=args.restarts,
+                     box_scale=args.box_scale, transition_maxiter=args.transition_maxiter,
+                     say=_say(args))
     save_library(lib, out)
-    _emit({"name": gait.name, "library": str(out), "step_length": gait.step_length,
-           "speed": gait.speed, "step_duration": gait.step_duration,
-           "cost": gait.design["cost"], "residual": gait.residual,
-           "x_star": gait.x_star.tolist(), "eigenvalues_open_loop": gait.eigenvalues_open_loop,
-           "eigenvalues_closed_loop": gait.closed_loop_eigenvalues,
-           "constraint_margins": gait.design["margins"], "seconds": gait.design["seconds"],
-           "evaluations": gait.design["evaluations"], "starts": names}, args.json)
+    _emit({"library": str(out), **added.summary(),
+           "x_star": added.gait.x_star.tolist(),
+           "eigenvalues_open_loop": added.gait.eigenvalues_open_loop,
+           "constraint_margins": added.gait.design["margins"],
+           "seconds": added.gait.design["seconds"]}, args.json, _added_text)
+
+
+def _added_text(d: dict) -> str:
+    rows = [f"gait {d['name']}: L = {d['step_length']:.4f} m, T = {d['step_duration']:.4f} s, "
+            f"v = {d['speed']:.4f} m/s, J = {d['cost']:.2f}; neighbours {d['neighbours']}"]
+    for n, g in d["zero_dynamics_gap"].items():
+        rows.append(f"  zero dynamics vs {n}: |dq2| {g['q2']:.4f}, |dtheta_dot| "
+                    f"{g['theta_dot']:.4f}, |ddq2| {g['dq2']:.4f}"
+                    f"{'' if g['within_band'] else '  (outside the band of the library spec)'}")
+    for t in d["transitions"]:
+        rows.append(f"  {t['from']} -> {t['to']}: " + ("feasible" if t["feasible"] else
+                    "INFEASIBLE (never walked): " + "; ".join(t["why"])))
+    rows.append(f"written to {d['library']}" + ("" if d["connected"] else
+                "; NOT connected: no feasible one-step transition leads to it and back"))
+    return "\n".join(rows)
+
+
+def cmd_library_add(args) -> None:
+    from .library_add import add_gait, load_add_spec
+    params, lib = _load(args)
+    _design_counts(args)
+    rows = load_add_spec(args.spec)
+    for r in rows:
+        if r["name"] in lib.gaits:
+            raise BipedError(f"the library already has a gait {r['name']!r}")
+    out = _library_out(args)
+    added = []
+    for r in rows:
+        added.append(add_gait(params, lib, r["name"], r["step_length"], r["speed"],
+                              r["starts"], maxiter=args.maxiter, restarts=args.restarts,
+                              box_scale=args.box_scale,
+                              transition_maxiter=args.transition_maxiter, say=_say(args)))
+        save_library(lib, out)           # each gait is kept as soon as it is built
+    data = {"library": str(out), "added": [a.summary() for a in added]}
+    _emit(data, args.json, lambda d: "\n".join(
+        _added_text({**a, "library": d["library"]}) for a in d["added"]))
 
 
 def cmd_library_build(args) -> None:
@@ -114,7 +185,7 @@ def cmd_library_build(args) -> None:
     from .paths import LIBRARY_SPEC_FILE, read_yaml
     params = load_params(args.params)
     spec = read_yaml(args.spec or LIBRARY_SPEC_FILE, "library spec")
-    out = output_file(args.out or DEFAULT_LIBRARY_FILE, "library file")
+    out = _library_out(args)
     say = (lambda m: print(m, file=sys.stderr)) if not args.quiet else None
     lib = build_library(params, spec, progress=say, transitions=not args.no_transitions)
     save_library(lib, out)
@@ -195,14 +266,19 @@ def cmd_transition_design(args) -> None:
     from .library import TransitionParams
     from .transition import design_xi
     params, lib = _load(args)
-    res = design_xi(params, lib.gait(args.source), lib.gait(args.target),
+    out = _library_out(args) if args.save else None
+    res = design_xi(params, lib.gait(args.source), lib.gait(args.target), maxiter=args.maxiter,
                     torque_bound=float("inf") if args.no_torque_bound else None)
-    if args.save:
+    if out is not None:
         lib.transitions[(args.source, args.target)] = TransitionParams(
             args.source, args.target, res.xi, res.summary())
-        save_library(lib, args.library or DEFAULT_LIBRARY_FILE)
-    _emit({"from": args.source, "to": args.target, "xi": res.xi.tolist(), **res.summary()},
-          args.json)
+        save_library(lib, out)
+        if not res.feasible:
+            print(f"biped: saved {args.source} -> {args.target} to {out} marked INFEASIBLE "
+                  f"({'; '.join(res.why_infeasible())}): it is never walked, plans route "
+                  f"around it", file=sys.stderr)
+    _emit({"from": args.source, "to": args.target, "xi": res.xi.tolist(), **res.summary(),
+           **({"library": str(out)} if out is not None else {})}, args.json)
 
 
 def cmd_transition_simulate(args) -> None:
@@ -322,18 +398,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = gait.add_parser("list", help="the gaits of the library")
     _common(p)
     p.set_defaults(func=cmd_gait_list)
-    p = gait.add_parser("design", help="design a periodic gait (eq. 10) and add it to the "
-                                       "library")
+    p = gait.add_parser("design", help="design a periodic gait (eq. 10) next to its "
+                                       "neighbours, with the transitions to and from them")
     _common(p)
     p.add_argument("--step-length", type=float, required=True, help="[m]")
     p.add_argument("--speed", type=float, help="[m/s] (optional)")
     p.add_argument("--torque-bound", type=float, help="|u| bound [N m] (default: limits.torque)")
     p.add_argument("--name", required=True)
-    p.add_argument("--starts", nargs="+", help="library gaits to start from (default: gait1, "
-                                               "gait2 and the nearest in step length)")
-    p.add_argument("--out", help="library file to write (default: the --library file)")
-    p.add_argument("--replace", action="store_true")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--starts", nargs="+", help="library gaits to start from (default: the "
+                                               "neighbours in step length, nearest first)")
+    _design_options(p)
+    p.add_argument("--replace", action="store_true", help="replace a gait of that name")
     p.set_defaults(func=cmd_gait_design)
     p = gait.add_parser("check", help="the model checks of docs/model.md for one gait")
     _common(p)
@@ -344,12 +419,19 @@ def build_parser() -> argparse.ArgumentParser:
         dest="lib_cmd", required=True)
     p = lib.add_parser("build", help="fixed points, gains and transitions from the spec")
     p.add_argument("--params")
+    p.add_argument("--library", help=argparse.SUPPRESS)
     p.add_argument("--spec", help="library spec (default: the shipped gait_library_spec.yaml)")
-    p.add_argument("--out", help="output library file (default: the shipped library)")
+    p.add_argument("--out", help="library file to write (default: gait_library.yaml here; "
+                                 "the shipped one only when named)")
     p.add_argument("--no-transitions", action="store_true")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_library_build)
+    p = lib.add_parser("add", help="design several gaits from a spec file into a library")
+    _common(p)
+    p.add_argument("spec", help="YAML: gaits: [{name, step_length, speed?, starts?}, ...]")
+    _design_options(p)
+    p.set_defaults(func=cmd_library_add)
 
     p = sub.add_parser("gains", help="DLQR gains and closed-loop eigenvalues (Table 2)")
     _common(p)
@@ -392,7 +474,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", dest="target", required=True)
     p.add_argument("--no-torque-bound", action="store_true",
                    help="drop the torque-envelope constraint (the paper's problem as printed)")
-    p.add_argument("--save", action="store_true", help="store xi in the library file")
+    p.add_argument("--save", action="store_true",
+                   help="store xi in a library file (--out, or the --library file, or "
+                        "gait_library.yaml here; an infeasible xi is stored marked so)")
+    p.add_argument("--out", help="library file to write with --save")
+    p.add_argument("--maxiter", type=int, default=300, help="evaluations per design phase")
     p.set_defaults(func=cmd_transition_design)
     p = tr.add_parser("simulate", help="walk a transition (or a baseline)")
     _common(p)

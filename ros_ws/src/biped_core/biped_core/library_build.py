@@ -47,9 +47,11 @@ def characterize(params, name: str, source: str, x_star: np.ndarray, residual: f
 
 
 def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
-                        say=None, box_scale: float = 1.0) -> Gait:
+                        say=None, box_scale: float = 1.0, maxiter: int = 80,
+                        restarts: int = 2) -> Gait:
     """Design a gait and characterize it as a library entry."""
-    res = design_gait(params, spec, starts, progress=say, box_scale=box_scale)
+    res = design_gait(params, spec, starts, progress=say, box_scale=box_scale, maxiter=maxiter,
+                      restarts=restarts)
     if not res.feasible:
         raise BipedError(f"gait {name}: no feasible design for L = {spec.step_length} m "
                          f"({res.message})")
@@ -64,15 +66,17 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
     return gait
 
 
-def design_transition(params, lib: GaitLibrary, src: str, dst: str, say) -> TransitionParams:
+def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
+                      maxiter: int = 300) -> TransitionParams:
     """xi for src -> dst: within the torque envelope, or else within u_max only. The
     result is kept with its verdict (``info["feasible"]`` and the reasons if not)."""
     say(f"transition {src} -> {dst}: optimizing xi")
-    res = design_xi(params, lib.gait(src), lib.gait(dst))
+    res = design_xi(params, lib.gait(src), lib.gait(dst), maxiter=maxiter)
     if not res.feasible:
         say(f"transition {src} -> {dst}: infeasible within the torque envelope; "
             f"designing without the torque bound")
-        res = design_xi(params, lib.gait(src), lib.gait(dst), torque_bound=np.inf)
+        res = design_xi(params, lib.gait(src), lib.gait(dst), torque_bound=np.inf,
+                        maxiter=maxiter)
     if not res.feasible:
         say(f"transition {src} -> {dst}: no feasible xi: {'; '.join(res.why_infeasible())}")
     return TransitionParams(src, dst, res.xi, res.summary())

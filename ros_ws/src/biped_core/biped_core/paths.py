@@ -23,6 +23,15 @@ def paper_experiment() -> dict:
     return read_yaml(PAPER_RESULTS_FILE, "paper results")["experiment"]
 
 
+def in_package_data(path: str | Path) -> bool:
+    """Whether ``path`` is one of the package's shipped data files (or inside that folder)."""
+    try:
+        Path(path).resolve().relative_to(DATA_DIR)
+        return True
+    except ValueError:
+        return False
+
+
 def output_dir(path: str | Path, what: str = "output folder") -> Path:
     """Create the folder ``path`` (and its parents) or raise ConfigError saying why not; a
     long computation calls this before it starts, so that its result has a place to go."""
