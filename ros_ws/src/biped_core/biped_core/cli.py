@@ -41,13 +41,22 @@ def _design_options(p: argparse.ArgumentParser) -> None:
                                                    "fraction of the default one")
     p.add_argument("--transition-maxiter", type=int, default=300,
                    help="evaluations per phase of each transition design")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", help="robot parameter file (default: the shipped robot.yaml)")
     p.add_argument("--library", help="gait library file (default: the shipped library)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _sweep_options(p)
+
+
+def _sweep_options(p: argparse.ArgumentParser) -> None:
+    """Where the sweeps of a command run, and whether they show progress."""
+    p.add_argument("--cluster", default="local",
+                   help="local (a process pool, the default), dask-local:N (a Dask "
+                        "LocalCluster of N workers) or tcp://HOST:PORT (a Dask scheduler)")
+    if not any("--quiet" in a.option_strings for a in p._actions):
+        p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
 def _load(args):
@@ -366,16 +375,25 @@ def cmd_robustness(args) -> None:
         raise BipedError(f"every --sizes value must lie in (0, "
                          f"{experiments.MAX_PERTURBATION:g}] rad/s")
     from .scheduler import check_policy
-    for policy in args.policy:
-        check_policy(policy, list(lib.gait(args.gait).gains))
+    gaits = sorted(lib.gaits, key=lambda n: lib.gaits[n].step_length) \
+        if args.gait == "all" else [lib.gait(args.gait).name]
+    for gait in gaits:
+        for policy in args.policy:
+            check_policy(policy, list(lib.gait(gait).gains))
     out = output_dir(args.out, "robustness folder") if args.out else None
-    maps = robustness.robustness_maps(params, lib, [args.gait], args.policy, tuple(args.sizes),
+    maps = robustness.robustness_maps(params, lib, gaits, args.policy, tuple(args.sizes),
                                       args.samples, args.seed, args.steps, args.all_velocities)
-    data = {"gait": args.gait, "seed": args.seed, "maps": maps}
+    data = {"gait": args.gait, "gaits": gaits, "seed": args.seed, "maps": maps}
     if out is not None:
-        (out / "robustness.json").write_text(json.dumps(plain(data), indent=2))
-        robustness.plot_robustness(maps, out / "robustness.png", params.feedback.convergence_tol)
-        data["plot"] = str(out / "robustness.png")
+        tol = params.feedback.convergence_tol
+        if args.gait == "all":
+            (out / "atlas.json").write_text(json.dumps(plain(data), indent=2))
+            robustness.plot_atlas(maps, out / "atlas.png", tol)
+            data["plot"] = str(out / "atlas.png")
+        else:
+            (out / "robustness.json").write_text(json.dumps(plain(data), indent=2))
+            robustness.plot_robustness(maps, out / "robustness.png", tol)
+            data["plot"] = str(out / "robustness.png")
 
     def text(d):
         rows = []
@@ -424,8 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="library file to write (default: gait_library.yaml here; "
                                  "the shipped one only when named)")
     p.add_argument("--no-transitions", action="store_true")
-    p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true")
+    _sweep_options(p)
     p.set_defaults(func=cmd_library_build)
     p = lib.add_parser("add", help="design several gaits from a spec file into a library")
     _common(p)
@@ -504,9 +522,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("robustness", help="estimate the basin of attraction of a gait")
+    p = sub.add_parser("robustness", help="estimate the basin of attraction of a gait (or "
+                                          "of every gait: --gait all, the atlas)")
     _common(p)
-    p.add_argument("--gait", required=True)
+    p.add_argument("--gait", required=True, help="a gait of the library, or all")
     p.add_argument("--policy", nargs="+", default=["adaptive"],
                    help="one or more of adaptive, K1..K4, none (one curve each)")
     p.add_argument("--sizes", type=float, nargs="+", default=list(robustness.ROBUSTNESS_SIZES),
@@ -515,7 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--all-velocities", action="store_true", help="perturb dq1..dq8")
-    p.add_argument("--out", help="folder for robustness.json and robustness.png")
+    p.add_argument("--out", help="folder for robustness.json and robustness.png (with "
+                                 "--gait all: atlas.json and atlas.png)")
     p.set_defaults(func=cmd_robustness)
 
     p = sub.add_parser("tradeoff", help="convergence speed against control effort (Fig. 4)")
@@ -541,9 +561,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .parallel import cluster, parse_cluster, set_quiet
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        spec = getattr(args, "cluster", "local")
+        parse_cluster(spec)                      # a bad --cluster is refused before any work
+        set_quiet(getattr(args, "quiet", False))
+        with cluster(spec):
+            args.func(args)
     except BipedError as exc:
         print(f"biped: error: {exc}", file=sys.stderr)
         return 2

@@ -63,8 +63,13 @@ class Progress:
             self.desc = None
         elif sys.stderr.isatty():
             from tqdm import tqdm
+            try:
+                cols, rows = os.get_terminal_size(sys.stderr.fileno())
+            except OSError:
+                cols = rows = 0
+            # A terminal that reports no size (a bare pseudo-terminal) still gets a bar.
             self.bar = tqdm(total=total, desc=desc, unit="task", file=sys.stderr, leave=False,
-                            dynamic_ncols=True)
+                            ncols=cols if cols > 0 else 80, nrows=rows if rows > 0 else 24)
 
     def update(self) -> None:
         self.done += 1

@@ -112,3 +112,33 @@ def plot_robustness(maps: list[dict], path, tol: float) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_atlas(maps: list[dict], path, tol: float) -> None:
+    """The atlas: for each policy a heat map of gait (by step length) against perturbation
+    size, coloured by the fraction of starts that converge with every step valid."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    policies = list(dict.fromkeys(m["policy"] for m in maps))
+    gaits = list(dict.fromkeys(m["gait"] for m in maps))
+    sizes = maps[0]["sizes"]
+    fig, axes = plt.subplots(1, len(policies), figsize=(1.2 + 0.9 * len(sizes) * len(policies),
+                                                        0.45 * len(gaits) + 1.6), squeeze=False)
+    for ax, policy in zip(axes[0], policies):
+        grid = np.array([[p["fraction_converged"] for p in m["per_size"]]
+                         for g in gaits for m in maps if m["gait"] == g and m["policy"] == policy])
+        im = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                        color="w" if grid[i, j] < 0.6 else "k")
+        ax.set_xticks(range(len(sizes)), [f"{s:g}" for s in sizes])
+        ax.set_yticks(range(len(gaits)), gaits)
+        ax.set_xlabel(f"perturbation on {maps[0]['perturbed']} [rad/s]")
+        ax.set_title(policy)
+    fig.colorbar(im, ax=axes[0].tolist(), label=f"fraction converging to {tol:g}, every step "
+                 f"valid")
+    fig.suptitle("Robustness atlas of the gait library (seeded random directions)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)

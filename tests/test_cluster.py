@@ -1,0 +1,100 @@
+"""One way to run sweeps: the local process pool or a Dask cluster, the same numbers either
+way, a lost worker retried; progress on long work; the robustness atlas."""
+from __future__ import annotations
+
+import json
+import os
+import pty
+import select
+import subprocess
+import threading
+import time
+
+import numpy as np
+
+from biped_core import parallel
+from biped_core.robustness import directions, robustness_maps
+
+ROBUST = ("robustness", "--gait", "gait1", "--policy", "adaptive", "K1", "--sizes", "0.05",
+          "0.2", "0.5", "--samples", "6", "--steps", "20", "--json")
+
+
+def biped(*args, timeout=600):
+    return subprocess.run(["biped", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_dask_cluster_gives_the_maps_of_the_local_pool():
+    local = biped(*ROBUST)
+    dask = biped(*ROBUST, "--cluster", "dask-local:2")
+    assert local.returncode == 0, local.stderr
+    assert dask.returncode == 0, dask.stderr
+    assert json.loads(local.stdout)["maps"] == json.loads(dask.stdout)["maps"]
+
+
+def test_the_atlas_maps_every_gait_of_the_library(library, tmp_path):
+    proc = biped("robustness", "--gait", "all", "--sizes", "0.05", "--samples", "1",
+                 "--steps", "8", "--out", str(tmp_path), "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert {m["gait"] for m in data["maps"]} == set(library.gaits)
+    assert (tmp_path / "atlas.png").stat().st_size > 0
+    assert json.loads((tmp_path / "atlas.json").read_text())["maps"] == data["maps"]
+
+
+def test_a_worker_lost_mid_sweep_changes_nothing(params, library):
+    sizes, samples = (0.05, 0.3), 6
+    expected = robustness_maps(params, library, ["gait1"], ["adaptive"], sizes, samples,
+                               steps=15)
+    result: dict = {}
+    with parallel.cluster("dask-local:2") as client:
+        pids = client.run(os.getpid)                    # worker address -> pid
+        sweep = threading.Thread(target=lambda: result.update(maps=robustness_maps(
+            params, library, ["gait1"], ["adaptive"], sizes, samples, steps=15)))
+        sweep.start()
+        time.sleep(3.0)                                 # some tasks under way or done
+        os.kill(next(iter(pids.values())), 9)
+        sweep.join(600)
+    assert not sweep.is_alive()
+    assert result["maps"] == expected
+
+
+def test_seeds_are_drawn_per_start_not_per_worker():
+    a = directions(1, (0.1, 0.2), 3, 6)
+    b = directions(1, (0.1, 0.2), 3, 6)
+    assert all(np.array_equal(x[1], y[1]) for x, y in zip(a, b))
+
+
+def test_a_bad_cluster_is_refused_in_one_line():
+    proc = biped("robustness", "--gait", "gait1", "--cluster", "dask-local:zero")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "--cluster" in proc.stderr
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise():
+    args = ["biped", "robustness", "--gait", "gait1", "--sizes", "0.05", "--samples", "8",
+            "--steps", "6", "--json"]
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=slave, close_fds=True)
+    os.close(slave)
+    seen = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 1.0)
+        if ready:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            seen += chunk
+        elif proc.poll() is not None:
+            break
+    proc.wait(120)
+    os.close(master)
+    text = seen.decode(errors="replace")
+    assert proc.returncode == 0
+    assert "robustness:" in text and "task/s" in text and "|" in text, text
+    piped = biped(*args[1:])
+    assert "robustness: 8/8 (100 %)" in piped.stderr
+    quiet = biped(*args[1:], "--quiet")
+    assert "robustness:" not in quiet.stderr
