@@ -37,6 +37,7 @@ class Simulator:
         self.rhs_evals = 0
         self.events = EventCache(model)
         self._plant: Plant | None = None
+        self._last = None
         self._last_cost = float("nan")
 
     @classmethod
@@ -50,8 +51,20 @@ class Simulator:
 
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            return np.concatenate((x[NQ:], ctrl.acceleration(output, x)))
+            ddq, D, H = ctrl._solve(output, x)
+            self._last = (x, ddq, D, H)
+            return np.concatenate((x[NQ:], ddq))
         return rhs
+
+    def _reuse(self, y: np.ndarray):
+        """(u, ddq) at the state ``y`` if the last right-hand side was evaluated there: the
+        solver's last stage of a step is its end point (FSAL), so the record need not
+        evaluate the closed loop again."""
+        last = self._last
+        if last is None or last[0] is not y:
+            return None
+        _, ddq, D, H = last
+        return D[2:] @ ddq + H[2:], ddq
 
     def closed_loop_cost_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
         """The closed loop with one more state, the running cost int ||u||^2 dt of eq. (10),
@@ -60,7 +73,9 @@ class Simulator:
 
         def rhs(_t: float, y: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            u, ddq = ctrl.closed_loop(output, y[:NX])
+            ddq, D, H = ctrl._solve(output, y[:NX])
+            self._last = (y, ddq, D, H)
+            u = D[2:] @ ddq + H[2:]
             return np.concatenate((y[NQ:NX], ddq, (u @ u,)))
         return rhs
 
@@ -73,20 +88,22 @@ class Simulator:
         evals0 = self.rhs_evals
         ts: list[float] = [0.0]
         xs: list[np.ndarray] = [x_plus.copy()]
+        loads: list = [None]
         try:
-            reason = self._continuous(x_plus, output, settings, ts, xs)
+            reason = self._continuous(x_plus, output, settings, ts, xs, loads)
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             # The closed loop broke down: the robot is falling. Keep what was integrated.
             reason = f"integration failed: {exc}"
         rec = build_record(self.model, x_plus, ts, xs, reason, output,
-                           self.rhs_evals - evals0, controller=self.controller)
+                           self.rhs_evals - evals0, controller=self.controller,
+                           loads=loads[:len(xs)])
         if rec.impacted:
             rec.impact = self.model.impact(rec.x_minus)
         if settings.cost:
             rec.torque_integral = self._last_cost
         return rec
 
-    def _continuous(self, x_plus, output, settings, ts, xs) -> str:
+    def _continuous(self, x_plus, output, settings, ts, xs, loads) -> str:
         events = self.events(settings)
         g_prev = [ev.g(x_plus) for ev in events]
         if settings.cost:
@@ -103,11 +120,13 @@ class Simulator:
                     if k * grid < t_to:
                         ts.append(k * grid)
                         xs.append(dense(k * grid)[:NX])
+                        loads.append(None)
 
         def on_step(t, y):
             record_grid(solver.dense_output() if grid else None, ts[-1], t)
             ts.append(t)
             xs.append(y[:NX].copy())
+            loads.append(self._reuse(y))
 
         hit = advance(solver, events, g_prev, on_step, settings.max_steps)
         if hit is None:

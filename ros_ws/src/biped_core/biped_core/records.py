@@ -84,13 +84,14 @@ class StepRecord:
 
 def build_record(model: BipedModel, x_plus: np.ndarray, ts, xs, reason: str | None,
                  output: Output | None, rhs_evals: int = 0, us=None, grf=None,
-                 controller: Controller | None = None) -> StepRecord:
+                 controller: Controller | None = None, loads=None) -> StepRecord:
     """A StepRecord from the states on a grid.
 
     ``reason`` is "impact", "theta_stop" or why the step fell. The torques are ``us`` (the
     sampled mode: the torque held from each state) or, in the continuous mode, those of
-    ``controller`` under ``output``; the contact forces are ``grf`` where the caller
-    already has them, else computed from the dynamics.
+    ``controller`` under ``output`` (``loads[i]`` = (u, ddq) where the caller already has
+    them); the contact forces are ``grf`` where the caller already has them, else computed
+    from the dynamics.
     """
     impacted = reason == IMPACT
     fall = None if impacted or reason == THETA_STOP else reason
@@ -106,7 +107,9 @@ def build_record(model: BipedModel, x_plus: np.ndarray, ts, xs, reason: str | No
         F[:known] = grf
     for i, xi in enumerate(X):
         if us is None:
-            U[i], ddq = controller.closed_loop(output, xi)
+            known_load = loads[i] if loads is not None and i < len(loads) else None
+            U[i], ddq = known_load if known_load is not None else \
+                controller.closed_loop(output, xi)
         else:
             U[i] = us[i]
             if i < known:
