@@ -6,8 +6,9 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
         python3-pip python3-numpy python3-scipy python3-yaml python3-matplotlib \
         ros-jazzy-rmw-fastrtps-cpp \
     && rm -rf /var/lib/apt/lists/*
-# Pinocchio and the MCAP libraries from PyPI, at the versions of requirements.txt.
-RUN pip3 install --break-system-packages pin==4.1.0 mcap==1.6.0 mcap-ros2-support==0.6.0
+# Pinocchio, MCAP, Pillow, tqdm and Dask from PyPI, at the versions of requirements.txt.
+RUN pip3 install --break-system-packages pin==4.1.0 mcap==1.6.0 mcap-ros2-support==0.6.0 \
+        pillow==13.0.0 tqdm==4.70.1 dask==2026.8.0 distributed==2026.8.0 psutil==7.2.2
 
 WORKDIR /ws
 COPY ros_ws/src ros_ws/src

@@ -91,3 +91,17 @@ def test_robustness_command_compares_policies_and_plots(tmp_path):
     assert (out / "robustness.png").stat().st_size > 0
     bad = biped("robustness", "--gait", "gait1", "--policy", "K9", check=False)
     assert bad.returncode == 2 and "K9" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_bench_step_reports_its_pinocchio_floor():
+    """make bench's step group: the measured step, the floor of the same number of
+    right-hand sides costing only Pinocchio's work, and their ratio, all measured."""
+    out = json.loads(biped("bench", "--only", "step").stdout)
+    assert out["rhs_evals_per_step"] > 100
+    assert 0 < out["rhs_pinocchio_us"] < out["rhs_us"]
+    assert out["step_floor_ms"] == pytest.approx(
+        out["rhs_evals_per_step"] * out["rhs_pinocchio_us"] / 1e3, rel=1e-9)
+    assert out["step_over_floor"] == pytest.approx(out["step_ms"] / out["step_floor_ms"],
+                                                   rel=1e-9)
+    assert out["step_over_floor"] > 1
+    assert "step_error" not in out

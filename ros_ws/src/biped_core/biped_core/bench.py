@@ -15,7 +15,7 @@ import numpy as np
 from .control import event_output
 from .hybrid import Simulator
 from .library import GaitLibrary
-from .model import NU
+from .model import NQ, NU
 from .modes import SimMode
 from .paths import paper_experiment
 from .settings import StepSettings
@@ -33,7 +33,9 @@ def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[flo
 def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -> dict:
     """step_ms: median wall time of one closed-loop step (continuous, tolerance 1e-9), over
     ``steps`` consecutive steps of the gait walked from a small perturbation; rhs_us: median
-    cost of one closed-loop right-hand side; rhs_evals_per_step."""
+    cost of one closed-loop right-hand side; rhs_evals_per_step; step_floor_ms: the same
+    number of right-hand sides costing only Pinocchio's own work (crba + nonLinearEffects),
+    measured here, and step_over_floor, the ratio of the two."""
     from .experiments import perturbed_state
     from .supervisor import GaitSupervisor
     g = lib.gait(gait)
@@ -62,7 +64,17 @@ def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -
         for _ in range(2000):
             rhs(0.0, xs)
     rhs_med, _ = _median_time(many, 7)
+    q, dq = xs[:NQ].copy(), xs[NQ:].copy()
+
+    def dynamics():
+        for _ in range(2000):
+            sim.model.dynamics_terms(q, dq)
+    dyn_med, _ = _median_time(dynamics, 7)
+    floor_ms = 1e3 * statistics.median(evals) * dyn_med / 2000
     return {"step_ms": 1e3 * statistics.median(per_step),
+            "step_floor_ms": floor_ms,
+            "step_over_floor": 1e3 * statistics.median(per_step) / floor_ms,
+            "rhs_pinocchio_us": 1e6 * dyn_med / 2000,
             "step_ms_min": 1e3 * min(per_step),
             "rhs_us": 1e6 * rhs_med / 2000,
             "rhs_evals_per_step": statistics.median(evals),
@@ -125,6 +137,28 @@ def bench_tradeoff(params, lib: GaitLibrary) -> dict:
     return {"tradeoff_s": time.perf_counter() - t0, "tradeoff_walks": len(res["results"])}
 
 
+def bench_robustness(params, lib: GaitLibrary) -> dict:
+    """robustness_s: the default robustness map of gait 1 (adaptive policy, 6 sizes x 24
+    seeded starts, 30 steps at most, in parallel)."""
+    from .robustness import robustness_map
+    t0 = time.perf_counter()
+    m = robustness_map(params, lib, "gait1")
+    return {"robustness_s": time.perf_counter() - t0,
+            "robustness_walks": sum(p["samples"] for p in m["per_size"])}
+
+
+def bench_gait_add(params, lib: GaitLibrary) -> dict:
+    """gait_add_s: one user gait (L = 0.155 m, default settings) designed into a copy of the
+    library with the transitions to and from its neighbours."""
+    from .library_add import add_gait
+    work = GaitLibrary(dict(lib.gaits), dict(lib.transitions), path=lib.path)
+    t0 = time.perf_counter()
+    added = add_gait(params, work, "bench155", 0.155)
+    s = added.summary()
+    return {"gait_add_s": time.perf_counter() - t0, "gait_add_connected": s["connected"],
+            "gait_add_transitions_feasible": sum(1 for t in s["transitions"] if t["feasible"])}
+
+
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine()}
@@ -141,6 +175,8 @@ def run(params, lib: GaitLibrary, only: list[str] | None = None,
         "transition": lambda: bench_transition(params, lib),
         "gait_design": lambda: bench_gait_design(params, lib),
         "tradeoff": lambda: bench_tradeoff(params, lib),
+        "robustness": lambda: bench_robustness(params, lib),
+        "gait_add": lambda: bench_gait_add(params, lib),
     }
     groups.update(extra or {})
     out = {"machine": machine()}
