@@ -95,14 +95,20 @@ def test_two_systems_on_one_domain_are_caught(tmp_path):
     assert foreign and "another run" in foreign[0].reason or "publishers" in foreign[0].reason
 
 
+def walking_launcher(tmp_path, settle: float = 2.0):
+    """``biped-ros launch`` into tmp_path/run, once it walks (and ``settle`` s more):
+    (process, its log)."""
+    proc = rosutil.start_launcher(tmp_path / "run")
+    log = tmp_path / "run.log"
+    assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
+    time.sleep(settle)
+    return proc, log
+
+
 # ---- 2. any failed node fails the run ------------------------------------------------------
 @pytest.mark.parametrize("victim", ["gait_manager_node", "biped_sim_node", "biped_recorder"])
 def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
-    out = tmp_path / "run"
-    proc = rosutil.start_launcher(out)
-    log = tmp_path / "run.log"
-    assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
-    time.sleep(2)
+    proc, log = walking_launcher(tmp_path)
     subprocess.run(["pkill", "-9", "-f", f"lib/[^ ]*/{victim}"])
     proc.wait(60)
     text = log.read_text()
@@ -114,29 +120,54 @@ def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
 # ---- 3. signals ----------------------------------------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig):
-    out = tmp_path / "run"
-    proc = rosutil.start_launcher(out)
-    log = tmp_path / "run.log"
-    assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
-    time.sleep(2)
+    proc, log = walking_launcher(tmp_path)
     proc.send_signal(sig)
     proc.wait(60)
     assert proc.returncode == 0, log.read_text()
     assert rosutil.no_leftover_processes() == []
+    out = tmp_path / "run"
     for f in [log, *(out / "logs").glob("*.log")]:
         assert "Traceback" not in f.read_text(), f
     assert read_log(out / "run.mcap").complete
 
 
 def test_children_never_outlive_a_killed_launcher(tmp_path):
-    proc = rosutil.start_launcher(tmp_path / "run")
-    assert rosutil.wait_for_text(tmp_path / "run.log", "Ctrl-C to stop", 60)
+    proc, _ = walking_launcher(tmp_path, settle=0.0)
     proc.kill()
     proc.wait(10)
     deadline = time.monotonic() + 10
     while rosutil.no_leftover_processes() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert rosutil.no_leftover_processes() == []
+
+
+STUCK_NODE = """
+import time
+from rclpy.node import Node
+from biped_bringup import nodeutil
+nodeutil.STOP_DEADLINE = 2
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck_node")
+        print("spinning", flush=True)
+    def close(self):
+        time.sleep(600)         # a shutdown that never returns
+nodeutil.run_node(Stuck, "stuck_node")
+"""
+
+
+def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline():
+    proc = subprocess.Popen([rosutil.PY, "-c", STUCK_NODE], env=rosutil.env_for(
+        rosutil.fresh_domain()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout.readline().strip() == "spinning"
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(30)
+    finally:
+        proc.kill()
+    assert proc.returncode == -signal.SIGALRM
+    assert 1.5 < time.monotonic() - t0 < 10
 
 
 def test_a_node_run_alone_stops_on_ctrl_c_with_status_0(tmp_path):

@@ -29,7 +29,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from biped_bringup import topics as T
-from biped_bringup.nodeutil import check_stop
+from biped_bringup.nodeutil import STOP_DEADLINE, check_stop
 from biped_bringup.scenario import Scenario
 from biped_core.errors import BipedError
 from biped_interfaces.msg import SimStatus
@@ -134,6 +134,8 @@ class System:
         """One paragraph on a child that ended: how, and the end of its log."""
         how = f"exited with status {code}" if code >= 0 else \
             f"was killed by {signal.Signals(-code).name}"
+        if code == -signal.SIGALRM:
+            how += f" (its shutdown did not end within {STOP_DEADLINE} s)"
         tail = self.log_tail(name)
         return f"{name} {how}{when} (log: {self.out_dir / 'logs' / (name + '.log')})" + \
             (f":\n{tail}" if tail.strip() else "")

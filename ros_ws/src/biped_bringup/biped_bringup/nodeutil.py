@@ -6,6 +6,9 @@ context still alive (the recorder finishes its file there), and the process exit
 without a traceback. (Raising from the signal handler instead could interrupt rclpy in the
 middle of a call into C++.) A configuration error exits 2 with one line; an unexpected
 exception exits 1 with one line naming it (the launcher reports the node and its status).
+Whatever the shutdown then hangs in (a DDS teardown whose peers vanished at the same time),
+the kernel ends the process ``STOP_DEADLINE`` after the stop began (SIGALRM), so that no
+node outlives its run.
 """
 from __future__ import annotations
 
@@ -28,15 +31,31 @@ COLD_PERIOD = 0.02      # [s] how often the lockstep loop also serves the node's
 HEARTBEAT = 0.1         # [s] a node wakes at least this often, so that a signal is seen
 
 
+STOP_DEADLINE = 20      # [s] a node still alive this long after a stop request is ended
+                        # by the kernel (SIGALRM): a DDS teardown that hangs cannot keep it
+
+
 _STOP = threading.Event()
+_deadline: int | None = None
+
+
+def _arm_deadline() -> None:
+    if _deadline is not None:
+        signal.alarm(_deadline)     # SIGALRM at its default action: no Python needed to end
 
 
 def _request_stop(_signum, _frame) -> None:
+    if not _STOP.is_set():
+        _arm_deadline()
     _STOP.set()
 
 
-def install_stop_handlers() -> None:
-    """SIGINT, SIGTERM and SIGHUP all request a stop (``stop_requested``): one clean way."""
+def install_stop_handlers(deadline: int | None = None) -> None:
+    """SIGINT, SIGTERM and SIGHUP all request a stop (``stop_requested``): one clean way.
+    With a ``deadline`` [s], the process ends that long after the request at the latest
+    (killed by SIGALRM), whatever its shutdown is stuck in."""
+    global _deadline
+    _deadline = deadline
     _STOP.clear()
     for sig in STOP_SIGNALS:
         signal.signal(sig, _request_stop)
@@ -146,7 +165,7 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     after a signal, 2 with one line on a configuration error, 1 with one line on anything
     else (a node that crashed)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    install_stop_handlers()
+    install_stop_handlers(STOP_DEADLINE)
     node = None
     code = 0
     profile = os.environ.get("BIPED_PROFILE_DIR")
@@ -174,6 +193,8 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     finally:
         for sig in STOP_SIGNALS:        # a second signal during close() is not an error
             signal.signal(sig, signal.SIG_IGN)
+        if not _STOP.is_set():          # an error ends the node: bound its shutdown too
+            _arm_deadline()
         if profiler is not None:
             profiler.disable()
             profiler.dump_stats(os.path.join(profile, f"{name}.prof"))

@@ -21,6 +21,12 @@ from biped_core.supervisor import StepPlan
 QOS_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
+# The lockstep pair. Transient-local: DDS can match a writer with a reader some time after
+# the ROS graph lists the reader, and a volatile writer never sends what it wrote before the
+# match; a first tick lost that way stalls the lockstep (and leaves it out of the log).
+QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -53,8 +59,9 @@ class Topic:
 
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", QOS_CLOCK)
 JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", QOS_SENSOR)
-STATE = Topic("/biped/state", "biped_interfaces/msg/HybridState", QOS_RELIABLE)
-TORQUE = Topic("/biped/torque_command", "biped_interfaces/msg/TorqueCommand", QOS_RELIABLE)
+STATE = Topic("/biped/state", "biped_interfaces/msg/HybridState", QOS_LOCKSTEP)
+TORQUE = Topic("/biped/torque_command", "biped_interfaces/msg/TorqueCommand",
+               QOS_LOCKSTEP)
 IMPACT = Topic("/biped/impact", "biped_interfaces/msg/ImpactEvent", QOS_LATCHED)
 STEP_COMMAND = Topic("/biped/step_command", "biped_interfaces/msg/StepCommand", QOS_LATCHED)
 GAIT_STATUS = Topic("/biped/gait_status", "biped_interfaces/msg/GaitStatus", QOS_LATCHED)
