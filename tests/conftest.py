@@ -12,6 +12,19 @@ ROOT = Path(__file__).resolve().parents[1]
 # Isolate this run's DDS traffic: localhost only, and a domain id of its own.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+# Every process a test starts inherits this mark, so that a test looks for leftovers among
+# its own session's processes only (make test runs two pytest workers side by side).
+os.environ["BIPED_TEST_SESSION"] = f"{os.getppid()}-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}"
+
+DEMO_FIXTURES = {"demo_runs", "demo_log"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Work units for the workers (``--dist loadgroup``): a test file, except that the tests
+    that share the demo runs go together, so that the demo is run once."""
+    for item in items:
+        group = "demo" if DEMO_FIXTURES & set(item.fixturenames) else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
 
 from biped_core.hybrid import Simulator  # noqa: E402
 from biped_core.library import load_library  # noqa: E402

@@ -16,9 +16,14 @@ _domains = itertools.count(0)
 
 
 def fresh_domain() -> int:
-    """A ROS domain id of this test run only (the session's base, then the next ids)."""
+    """A ROS domain id of this test run only (the session's base, then the next ids), in a
+    range of this pytest worker's own (gw0: 100..164, gw1: 165..229)."""
     base = int(os.environ["ROS_DOMAIN_ID"])
-    return 100 + (base * 7 + next(_domains)) % 130
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    index = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
+    count = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    span = 130 // count
+    return 100 + (index % count) * span + (base * 7 + next(_domains)) % span
 
 
 def env_for(domain: int) -> dict:
@@ -82,12 +87,21 @@ NODE_EXECUTABLES = ("lib/biped_sim_node/biped_sim_node", "lib/controller_node/co
                     "lib/gait_manager_node/gait_manager_node", "lib/biped_bringup/biped_recorder")
 
 
+def _of_this_session(pid: str) -> bool:
+    """The process carries this test session's mark (conftest: BIPED_TEST_SESSION)."""
+    mark = f"BIPED_TEST_SESSION={os.environ.get('BIPED_TEST_SESSION', '')}".encode()
+    try:
+        return mark in Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+    except OSError:                     # gone meanwhile
+        return False
+
+
 def no_leftover_processes() -> list[str]:
-    """The node processes still running (none, after a test)."""
+    """The node processes this test session started that still run (none, after a test)."""
     out = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True).stdout
     me = str(os.getpid())
     return [line for line in out.splitlines() if any(m in line for m in NODE_EXECUTABLES)
-            and not line.strip().startswith(me)]
+            and not line.strip().startswith(me) and _of_this_session(line.split()[0])]
 
 
 def start_launcher(out: Path, *extra: str, domain: int | None = None,

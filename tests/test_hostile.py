@@ -348,8 +348,12 @@ def test_damaged_input_files_are_refused_in_one_line(tmp_path):
                    2, "limits.torque")
 
 
-def test_ros_command_inputs_are_checked(demo_log):
+def test_ros_command_inputs_are_checked(demo_log, tmp_path):
     env = rosutil.env_for(rosutil.fresh_domain())
     one_clean_line(biped_ros("replay", str(demo_log), "--rate", "nan", env=env), 2, "--rate")
-    one_clean_line(biped_ros("launch", "--domain-id", "999", env=env), 2, "ROS_DOMAIN_ID")
+    # refused before anything is made: no run folder under runs/ of the working directory
+    proc = subprocess.run(["biped-ros", "launch", "--domain-id", "999"], capture_output=True,
+                          text=True, timeout=120, env=env, cwd=tmp_path)
+    one_clean_line(proc, 2, "ROS_DOMAIN_ID")
+    assert list(tmp_path.iterdir()) == []
     assert shutil.which("biped-ros")

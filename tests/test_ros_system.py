@@ -190,8 +190,10 @@ def test_multi_hop_transition_over_ros(tmp_path, params, library):
 
 def test_killing_the_controller_gives_a_lockstep_timeout(tmp_path):
     from biped_interfaces.srv import ResetSimulation
+    # The timeout leaves room for the manager and the controller to discover each other
+    # (about 2 s at worst here), which the simulator cannot wait for.
     with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False,
-                                                              "lockstep_timeout": 1.5}},
+                                                              "lockstep_timeout": 4.0}},
                                 record=False) as (system, c):
         assert c.call("reset", ResetSimulation.Request(gait="gait1"), 30).success
         assert rosutil.spin_until(c, lambda: len(c.impacts) >= 2)

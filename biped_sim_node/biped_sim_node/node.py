@@ -71,6 +71,8 @@ class SimNode(Node):
         self.autostart = param("autostart", True, "start walking at launch")
         self.realtime = param("realtime", False, "pace ticks by the wall clock (no lockstep)")
         self.timeout = param("lockstep_timeout", 5.0, "wall seconds to wait for a torque [s]")
+        self.match_timeout = param("match_timeout", 5.0, "wall seconds a reset waits for DDS to "
+                                   "match the lockstep topics with the other nodes [s]")
         self.max_steps = param("max_steps", 0, "stop after this many steps (0: no limit)")
         self.breakpoints = set(param("breakpoints", [0],
                                      "pause before publishing these impacts (0: none)")) - {0}
@@ -105,8 +107,8 @@ class SimNode(Node):
         T.subscription(self, T.GAIT_STATUS, self.on_gait_status)
         # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.SIM_NODE}_lockstep")
-        T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True,
-                       logger=self.get_logger())
+        self.sub_torque = T.subscription(self.lockstep_node, T.TORQUE, self.on_torque, lean=True,
+                                         logger=self.get_logger())
         T.subscription(self, T.FAULT, self.on_fault)
         T.subscription(self, T.IMPACT, self.on_other_run)
         T.subscription(self, T.SIM_STATUS, self.on_other_run)
@@ -133,9 +135,9 @@ class SimNode(Node):
         else:
             self.create_timer(0.05, self.on_watchdog)
         self.create_timer(GRAPH_CHECK_PERIOD, self.on_graph_check)
-        if self.autostart:
+        if self.autostart:              # once the other nodes are there, however late
             x0 = self.initial_state(self.gait, perturb if any(perturb) else [], [])
-            self.start(self.gait, x0)
+            self.autostart_timer = self.create_timer(0.05, lambda: self.start_when_matched(x0))
 
     # ---- helpers --------------------------------------------------------------------------
     def settings_for(self, gait: str) -> StepSettings:
@@ -176,6 +178,30 @@ class SimNode(Node):
         self.paused_impact = None
         self.write_stats()
         self.status(code, reason, step, ended=True)
+
+    def partners_matched(self) -> bool:
+        """DDS has matched the lockstep topics' other ends: a reader of the state and of the
+        impacts, a writer of the torques. (The ROS graph can list a node before its endpoints
+        match; a first tick sent then would reach no one, and the run would time out.)"""
+        return bool(self.pub_state.get_subscription_count() and
+                    self.pub_impact.get_subscription_count() and
+                    (self.realtime or self.sub_torque.get_publisher_count()))
+
+    def await_partners(self) -> None:
+        """Up to ``match_timeout`` for ``partners_matched``; then the run starts regardless
+        (with no controller, the lockstep timeout ends it and says so)."""
+        t0 = time.monotonic()
+        while not self.partners_matched() and time.monotonic() - t0 < self.match_timeout:
+            time.sleep(0.01)
+        waited = time.monotonic() - t0
+        if waited > 0.1:
+            self.get_logger().info(f"waited {waited:.2f} s for the lockstep topics to match"
+                                   + ("" if self.partners_matched() else " (still unmatched)"))
+
+    def start_when_matched(self, x0: np.ndarray) -> None:
+        if self.partners_matched():
+            self.autostart_timer.cancel()
+            self.start(self.gait, x0)
 
     def start(self, gait: str, x0: np.ndarray) -> None:
         self.plant.configure(self.settings_for(gait))
@@ -386,6 +412,7 @@ class SimNode(Node):
             self.library.gait(req.gait)
             x0 = self.initial_state(req.gait, list(req.velocity_perturbation), list(req.state))
             self.paused_impact = None
+            self.await_partners()
             self.start(req.gait, x0)
         except BipedError as exc:
             resp.success, resp.message = False, str(exc)

@@ -8,6 +8,7 @@ biped_sim_node:
     autostart: true            # start walking at once (the launcher starts it through ~/reset)
     realtime: false            # false: lockstep with the controller; true: paced by the wall clock
     lockstep_timeout: 5.0      # [s] wall time to wait for a torque command
+    match_timeout: 5.0         # [s] a reset waits this long at most for DDS to match the lockstep topics
     max_steps: 0               # stop after this many steps (0: no limit)
     breakpoints: [0]           # pause before publishing these impacts, until ~/resume (0: none)
     joint_state_every: 10      # publish /joint_states every n ticks

@@ -82,7 +82,7 @@ def cmd_launch(args) -> int:
     import rclpy
 
     from biped_bringup import topics as T
-    from biped_bringup.domains import claim
+    from biped_bringup.domains import check_domain, claim
     from biped_bringup.launcher import Client, System, run_scenario
     from biped_bringup.scenario import Scenario, load_scenario
     from biped_core.errors import BipedError
@@ -98,9 +98,18 @@ def cmd_launch(args) -> int:
         library = load_library(args.library)
         files["library_file"] = str(Path(args.library).resolve())
         library.gait((scenario or Scenario()).gait)
-    out = output_dir(args.out or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"),
-                     "run folder")
-    lock = claim(_requested_domain(args))
+    requested = _requested_domain(args)
+    if requested is not None:
+        check_domain(requested)                         # before any folder is made
+    out_path = Path(args.out or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
+    existed = out_path.exists()
+    out = output_dir(out_path, "run folder")
+    try:
+        lock = claim(requested)
+    except BipedError:
+        if not existed and not any(out.iterdir()):     # a refused run leaves nothing behind
+            out.rmdir()
+        raise
     domain = lock.domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

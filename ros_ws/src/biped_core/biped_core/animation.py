@@ -87,34 +87,46 @@ def write_walk_gif(model: BipedModel, walk: LoggedWalk, path: Path) -> int:
     colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
     fig = plt.figure(figsize=(5.6, 3.6), dpi=72)
     ax = fig.add_axes((0.0, 0.0, 1.0, 0.92), projection="3d")
+    ax.set_zlim(0.0, 0.65)
+    ax.set_box_aspect((1.2, 0.9, 0.65), zoom=1.25)
+    ax.view_init(elev=12, azim=-70)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(False)
+    for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
+        pane.fill = False
+    # The artists are made once and moved from frame to frame (a new axes per frame costs
+    # twice as much).
+    empty = ([], [], [])
+    prints = {g: ax.plot(*empty, ls="none", marker="s", ms=6.3, color=c)[0]
+              for g, c in [*colour.items(), (None, "k")]}
+    links = [ax.plot(*empty, color="0.25", lw=2.5)[0] for _ in LINKS]
+    masses = ax.plot(*empty, ls="none", marker="o", ms=5.0, color="purple")[0]
+    feet = {"foot_st": ax.plot(*empty, ls="none", marker="o", ms=5.5, color="green")[0],
+            "foot_sw": ax.plot(*empty, ls="none", marker="o", ms=5.5, color="darkorange")[0]}
+    title = fig.suptitle("", fontsize=10, y=0.97)
 
     def draw(i):
-        ax.cla()
         pts = _world_points(model, walk, i)
         k = int(walk.steps[i])
         centre = pts["hip_mid"]
         ax.set_xlim(centre[0] - 0.6, centre[0] + 0.6)
         ax.set_ylim(centre[1] - 0.45, centre[1] + 0.45)
-        ax.set_zlim(0.0, 0.65)
-        ax.set_box_aspect((1.2, 0.9, 0.65), zoom=1.25)
-        ax.view_init(elev=12, azim=-70)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.grid(False)
-        for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
-            pane.fill = False
+        shown = {g: [] for g in prints}
         for fp in walk.footprints:
             if fp.step <= k and abs(fp.position[0] - centre[0]) < 0.8:
-                ax.scatter(*fp.position, marker="s", s=40,
-                           color=colour.get(walk.gait_of_step.get(fp.step), "k"))
-        for a, b in LINKS:
-            ax.plot(*np.transpose([pts[a], pts[b]]), color="0.25", lw=2.5)
-        ax.scatter(*np.transpose([pts[n] for n in MASSES]), color="purple", s=25)
-        ax.scatter(*pts["foot_st"], color="green", s=30)
-        ax.scatter(*pts["foot_sw"], color="darkorange", s=30)
+                g = walk.gait_of_step.get(fp.step)
+                shown[g if g in prints else None].append(fp.position)
+        for g, line in prints.items():
+            line.set_data_3d(*(np.transpose(shown[g]) if shown[g] else empty))
+        for line, (a, b) in zip(links, LINKS):
+            line.set_data_3d(*np.transpose([pts[a], pts[b]]))
+        masses.set_data_3d(*np.transpose([pts[n] for n in MASSES]))
+        for name, line in feet.items():
+            line.set_data_3d(*np.transpose([pts[name]]))
         gait = walk.gait_of_step.get(k, "?")
-        fig.suptitle(f"{gait}, step {k}{' (transition)' if k in walk.transition_steps else ''}"
-                     f", t = {walk.t[i]:.2f} s", fontsize=10, y=0.97)
+        title.set_text(f"{gait}, step {k}{' (transition)' if k in walk.transition_steps else ''}"
+                       f", t = {walk.t[i]:.2f} s")
 
     images = []
     for i in frames:
