@@ -41,7 +41,7 @@ demo: setup
 
 test: setup
 	$(ENV) ruff check .
-	$(ENV) python -m pytest -q -n 2 --dist loadgroup tests
+	$(ENV) python -m pytest -q -n 2 --dist loadfile tests
 
 bench: setup
 	$(ENV) biped-ros bench

@@ -16,15 +16,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 # its own session's processes only (make test runs two pytest workers side by side).
 os.environ["BIPED_TEST_SESSION"] = f"{os.getppid()}-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}"
 
-DEMO_FIXTURES = {"demo_runs", "demo_log"}
 
-
-def pytest_collection_modifyitems(config, items):
-    """Work units for the workers (``--dist loadgroup``): a test file, except that the tests
-    that share the demo runs go together, so that the demo is run once."""
-    for item in items:
-        group = "demo" if DEMO_FIXTURES & set(item.fixturenames) else item.module.__name__
-        item.add_marker(pytest.mark.xdist_group(group))
 
 from biped_core.hybrid import Simulator  # noqa: E402
 from biped_core.library import load_library  # noqa: E402
@@ -61,15 +53,25 @@ def published(spec):
 
 @pytest.fixture(scope="session")
 def demo_runs(tmp_path_factory):
-    """The demo scenario over ROS, twice: the first with its report, the second to compare."""
+    """The demo scenario over ROS, twice: the first with its report, the second to compare.
+    Run once per ``make test``: the pytest workers share it (the first one runs it, under a
+    file lock, the others read it)."""
+    import fcntl
+
     import rosutil
-    runs = []
-    for i in range(2):
-        out = tmp_path_factory.mktemp(f"demo{i}")
-        proc = rosutil.launch(out, extra=("--report",) if i == 0 else ())
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        runs.append(out)
-    assert rosutil.no_leftover_processes() == []
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent                      # common to the workers of this session
+    runs = [shared / "demo" / f"demo{i}" for i in range(2)]
+    with open(shared / "demo.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (shared / "demo" / "done").exists():
+            for i, out in enumerate(runs):
+                out.mkdir(parents=True, exist_ok=True)
+                proc = rosutil.launch(out, extra=("--report",) if i == 0 else ())
+                assert proc.returncode == 0, proc.stdout + proc.stderr
+            assert rosutil.no_leftover_processes() == []
+            (shared / "demo" / "done").write_text("")
     return runs
 
 
