@@ -96,12 +96,19 @@ def _of_this_session(pid: str) -> bool:
         return False
 
 
-def no_leftover_processes() -> list[str]:
-    """The node processes this test session started that still run (none, after a test)."""
+def session_processes(executables=NODE_EXECUTABLES) -> list[str]:
+    """``pid args`` of each running process of ``executables`` that this test session
+    started (another session's, or another pytest worker's, are not this test's)."""
     out = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True).stdout
     me = str(os.getpid())
-    return [line for line in out.splitlines() if any(m in line for m in NODE_EXECUTABLES)
-            and not line.strip().startswith(me) and _of_this_session(line.split()[0])]
+    return [line.strip() for line in out.splitlines()
+            if any(m in line for m in executables) and not line.strip().startswith(me)
+            and _of_this_session(line.split()[0])]
+
+
+def no_leftover_processes() -> list[str]:
+    """The node processes this test session started that still run (none, after a test)."""
+    return session_processes()
 
 
 def start_launcher(out: Path, *extra: str, domain: int | None = None,

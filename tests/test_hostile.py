@@ -109,7 +109,10 @@ def walking_launcher(tmp_path, settle: float = 2.0):
 @pytest.mark.parametrize("victim", ["gait_manager_node", "biped_sim_node", "biped_recorder"])
 def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
     proc, log = walking_launcher(tmp_path)
-    subprocess.run(["pkill", "-9", "-f", f"lib/[^ ]*/{victim}"])
+    mine = rosutil.session_processes([f"/{victim} "])
+    assert mine, "the victim is not running"
+    for line in mine:
+        os.kill(int(line.split()[0]), signal.SIGKILL)
     proc.wait(60)
     text = log.read_text()
     assert proc.returncode == 1, text
