@@ -135,6 +135,7 @@ class SimNode(Node):
         else:
             self.create_timer(0.05, self.on_watchdog)
         self.create_timer(GRAPH_CHECK_PERIOD, self.on_graph_check)
+        self.autostart_timer = None
         if self.autostart:              # once the other nodes are there, however late
             x0 = self.initial_state(self.gait, perturb if any(perturb) else [], [])
             self.autostart_timer = self.create_timer(0.05, lambda: self.start_when_matched(x0))
@@ -200,10 +201,12 @@ class SimNode(Node):
 
     def start_when_matched(self, x0: np.ndarray) -> None:
         if self.partners_matched():
-            self.autostart_timer.cancel()
             self.start(self.gait, x0)
 
     def start(self, gait: str, x0: np.ndarray) -> None:
+        if self.autostart_timer is not None:    # a reset before the autostart replaces it
+            self.autostart_timer.cancel()
+            self.autostart_timer = None
         self.plant.configure(self.settings_for(gait))
         impact = self.plant.reset(x0)
         self.run_id = new_run_id(self.own_runs)

@@ -5,7 +5,7 @@ biped_sim_node:
     library_file: ""           # gait library ("" = the shipped library)
     gait: gait2                # gait to start on
     velocity_perturbation: [0.0]   # 6 values (dq3..dq8) or 8 (dq1..dq8) added at the start; [0.0]: none
-    autostart: true            # start walking at once (the launcher starts it through ~/reset)
+    autostart: true            # start walking once the other nodes are matched (the launcher starts it through ~/reset)
     realtime: false            # false: lockstep with the controller; true: paced by the wall clock
     lockstep_timeout: 5.0      # [s] wall time to wait for a torque command
     match_timeout: 5.0         # [s] a reset waits this long at most for DDS to match the lockstep topics
