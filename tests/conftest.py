@@ -16,8 +16,6 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 # its own session's processes only (make test runs two pytest workers side by side).
 os.environ["BIPED_TEST_SESSION"] = f"{os.getppid()}-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}"
 
-
-
 from biped_core.hybrid import Simulator  # noqa: E402
 from biped_core.library import load_library  # noqa: E402
 from biped_core.params import load_params  # noqa: E402
