@@ -20,5 +20,5 @@ setup(
     description=("The plant: integrates the hybrid dynamics of the 3D biped in lockstep with "
                  "the controller, detects impacts, falls and constraint violations."),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["biped_sim_node = biped_sim_node.node:main"]},
+    entry_points={"console_scripts": ["biped_sim_node = biped_sim_node:main"]},
 )

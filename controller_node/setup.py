@@ -20,5 +20,5 @@ setup(
     description=("Virtual-constraint feedback (event-based or transition output) for the step "
                  "named by the gait manager."),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["controller_node = controller_node.node:main"]},
+    entry_points={"console_scripts": ["controller_node = controller_node:main"]},
 )

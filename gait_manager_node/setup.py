@@ -20,5 +20,5 @@ setup(
     description=("Gait library, Algorithm 1 at every impact, and gait-transition sequencing "
                  "behind services."),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["gait_manager_node = gait_manager_node.node:main"]},
+    entry_points={"console_scripts": ["gait_manager_node = gait_manager_node:main"]},
 )

@@ -1,6 +1,9 @@
 """The ``biped`` command as a user runs it: JSON output and clear errors."""
 import json
+import os
+import signal
 import subprocess
+import time
 
 import pytest
 import yaml
@@ -105,3 +108,32 @@ def test_bench_step_reports_its_pinocchio_floor():
                                                    rel=1e-9)
     assert out["step_over_floor"] > 1
     assert "step_error" not in out
+
+
+@pytest.mark.parametrize("to_group", [False, True])
+def test_a_stopped_sweep_leaves_no_worker_behind(tmp_path, to_group):
+    """SIGTERM to the command, or Ctrl-C to the terminal's whole process group: the command
+    says it was interrupted and exits 130, its pool's workers end with it."""
+    proc = subprocess.Popen(["biped", "robustness", "--gait", "gait1", "--samples", "40",
+                             "--quiet", "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        workers, deadline = [], time.monotonic() + 120
+        while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+            workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
+                                     text=True).stdout.split()
+        assert len(workers) >= 2, "the sweep's pool did not start"
+        time.sleep(1.0)                               # tasks are running now
+        if to_group:
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
+        text, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and text.strip() == "biped: interrupted", text
+    deadline = time.monotonic() + 5
+    while any(os.path.exists(f"/proc/{w}") for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if os.path.exists(f"/proc/{w}")]

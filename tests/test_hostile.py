@@ -173,17 +173,60 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline():
     assert 1.5 < time.monotonic() - t0 < 10
 
 
-def test_a_node_run_alone_stops_on_ctrl_c_with_status_0(tmp_path):
+def _controller_executable() -> str:
     from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix("controller_node")) / "lib" / "controller_node" /
+               "controller_node")
+
+
+def test_a_node_run_alone_stops_on_ctrl_c_with_status_0(tmp_path):
+    import rclpy
     domain = rosutil.fresh_domain()
-    exe = Path(get_package_prefix("controller_node")) / "lib" / "controller_node" / \
-        "controller_node"
-    proc = subprocess.Popen([str(exe)], env=rosutil.env_for(domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    time.sleep(4)
-    proc.send_signal(signal.SIGINT)
-    text, _ = proc.communicate(timeout=30)
+    proc = subprocess.Popen([_controller_executable()], env=rosutil.env_for(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        with rosutil.ros_context(domain):           # it is up: its node is in the graph
+            watcher = rclpy.create_node("watcher")
+            deadline = time.monotonic() + 60
+            while "controller_node" not in watcher.get_node_names() and \
+                    time.monotonic() < deadline:
+                rclpy.spin_once(watcher, timeout_sec=0.1)
+            up = "controller_node" in watcher.get_node_names()
+            watcher.destroy_node()
+        proc.send_signal(signal.SIGINT)
+        text, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert up
     assert proc.returncode == 0 and "Traceback" not in text, text
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_while_a_program_still_imports_its_modules_is_clean(sig):
+    """The signal comes as soon as the program handles it: scipy, Pinocchio and rclpy are
+    still being imported then (a second or more)."""
+    from biped_core.processes import handles_stop
+    env = rosutil.env_for(rosutil.fresh_domain())
+    for cmd, status, line in (([_controller_executable()], 0, ""),
+                              (["biped", "simulate", "--gait", "gait1"], 130,
+                               "biped: interrupted"),
+                              (["biped-ros", "status"], 130, "biped-ros: interrupted")):
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        try:
+            deadline = time.monotonic() + 20
+            while not handles_stop(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.002)
+            loaded = Path(f"/proc/{proc.pid}/maps").read_text()
+            t0 = time.monotonic()
+            proc.send_signal(sig)
+            text, _ = proc.communicate(timeout=30)
+        finally:
+            proc.kill()
+        assert "pinocchio" not in loaded and "rclpy" not in loaded, cmd   # still importing
+        assert proc.returncode == status, (cmd, text)
+        assert text.strip() == line, (cmd, text)
+        assert time.monotonic() - t0 < 5, cmd
 
 
 # ---- 4., 5., 6. requests and messages that used to kill or wedge a node ---------------------
@@ -249,12 +292,16 @@ def test_status_reports_the_latest_step(tmp_path):
                                 record=False) as (system, c):
         assert c.call("reset", ResetSimulation.Request(gait="gait2"), 30).success
         assert rosutil.spin_until(c, lambda: len(c.impacts) >= 12, 60)
+        before = c.impacts[-1].step_index
         proc = biped_ros("status", env=rosutil.env_for(system.domain_id))
         rosutil.spin_until(c, lambda: False, 0.2)
-        latest = c.impacts[-1].step_index
+        after = c.impacts[-1].step_index
     assert proc.returncode == 0, proc.stderr
     st = json.loads(proc.stdout)
-    assert st["gait_status"]["step_index"] >= latest - 1 >= 10
+    # Not the first status of the run, nor a stale one: a step of the command's lifetime
+    # (the walk goes on while the command starts and stops).
+    # (The status names the step being walked, one past the last impact.)
+    assert before <= st["gait_status"]["step_index"] <= after + 1 and before >= 10
 
 
 # ---- 9. damaged logs -----------------------------------------------------------------------

@@ -21,8 +21,8 @@ setup(
     description="Bring-up, recorder, replay and launcher of the biped system",
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "biped-ros = biped_bringup.cli:main",
-        "biped_recorder = biped_bringup.recorder:main",
-        "biped_replay = biped_bringup.replay:main",
+        "biped-ros = biped_bringup.entry:ros_cli",
+        "biped_recorder = biped_bringup.entry:recorder",
+        "biped_replay = biped_bringup.entry:replay",
     ]},
 )

@@ -17,5 +17,5 @@ setup(
     maintainer_email="maintainers@biped-gait-transition.org",
     description="ROS-free core of the 3D biped gait-transition controller",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["biped = biped_core.cli:main"]},
+    entry_points={"console_scripts": ["biped = biped_core.processes:biped"]},
 )

@@ -433,9 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    _imports()
     from biped_core.errors import BipedError
     try:
+        _imports()
         return args.func(args)
     except BipedError as exc:
         _say(f"biped-ros: error: {exc}", err=True)

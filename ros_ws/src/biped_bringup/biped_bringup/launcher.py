@@ -5,11 +5,11 @@ them, runs a scenario through their services, and stops them all cleanly.
 Each node is started as ``ros2 run`` starts it: the executable ``lib/<package>/<name>`` of
 its package's install prefix, found through the ament index. The children never outlive
 the launcher: each asks the kernel for SIGTERM when its parent dies (PR_SET_PDEATHSIG),
-however the launcher ends.
+however the launcher ends. A stop waits until each child handles stop signals (it does
+from before its first import), so that stopping a system just started is clean too.
 """
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import signal
@@ -32,6 +32,7 @@ from biped_bringup import topics as T
 from biped_bringup.nodeutil import STOP_DEADLINE, check_stop
 from biped_bringup.scenario import Scenario
 from biped_core.errors import BipedError
+from biped_core.processes import await_handlers, die_with_parent
 from biped_interfaces.msg import SimStatus
 from biped_interfaces.srv import (
     ApplyPush,
@@ -48,7 +49,6 @@ NODES = {  # name -> package (its lib/<package>/<name> and share/<package>/confi
     T.RECORDER_NODE: "biped_bringup",
 }
 HISTORY = 500           # the latest statuses and impacts a client keeps
-PR_SET_PDEATHSIG = 1
 
 
 def executable(package: str, name: str) -> Path:
@@ -63,10 +63,6 @@ def executable(package: str, name: str) -> Path:
     return exe
 
 
-def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the launcher dies, however it dies."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 STATUS_NAMES = {v: k for k, v in vars(SimStatus).items() if k.isupper() and isinstance(v, int)}
 
 
@@ -125,7 +121,7 @@ class System:
                 self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
-                                                    preexec_fn=_die_with_parent)
+                                                    preexec_fn=die_with_parent)
 
     def dead(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
@@ -153,6 +149,7 @@ class System:
         order = [n for n in self.procs if n != T.RECORDER_NODE] + \
             [n for n in self.procs if n == T.RECORDER_NODE]
         for group in (order[:-1] if self.record else order, order[-1:] if self.record else []):
+            await_handlers([self.procs[n].pid for n in group if self.procs[n].poll() is None])
             for n in group:
                 if self.procs[n].poll() is None:
                     self.procs[n].send_signal(signal.SIGINT)

@@ -164,8 +164,8 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     The loop looks for a stop signal at least every ``HEARTBEAT``. Exit status: 0
     after a signal, 2 with one line on a configuration error, 1 with one line on anything
     else (a node that crashed)."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     install_stop_handlers(STOP_DEADLINE)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     profile = os.environ.get("BIPED_PROFILE_DIR")

@@ -82,16 +82,9 @@ class Replayer(Node):
         return len(self.messages)
 
 
-def main(args=None) -> None:
-    import argparse
-    ap = argparse.ArgumentParser(prog="biped_replay", description=__doc__.splitlines()[0])
-    ap.add_argument("log")
-    ap.add_argument("--rate", type=float, default=1.0)
-    ns, ros_args = ap.parse_known_args(args)
-    rclpy.init(args=ros_args)
-    try:
-        node = Replayer(ns.log)
-        print(f"replayed {node.run(ns.rate)} messages")
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    """``biped_replay LOG [--rate R] [--wait S]``: the same as ``biped-ros replay``."""
+    import sys
+
+    from biped_bringup.cli import main as cli_main
+    return cli_main(["replay", *(sys.argv[1:] if args is None else args)])

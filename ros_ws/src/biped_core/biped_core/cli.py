@@ -18,6 +18,7 @@ from .library import load_library, save_library
 from .modes import SimMode
 from .params import load_params
 from .paths import output_dir, output_file, paper_experiment
+from .processes import say
 from .serialize import plain
 from .tradeoff import DEFAULT_SIZES as DEFAULT_TRADEOFF_SIZES
 
@@ -572,8 +573,8 @@ def main(argv: list[str] | None = None) -> int:
     except BipedError as exc:
         print(f"biped: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("biped: interrupted", file=sys.stderr)
+    except KeyboardInterrupt:                   # Ctrl-C, SIGTERM or SIGHUP (processes.run)
+        say("biped: interrupted")
         return 130
     except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
         if os.environ.get("BIPED_DEBUG"):

@@ -15,6 +15,9 @@ Where the tasks run:
   or ``tcp://HOST:PORT`` (a running Dask scheduler). Dask retries a task whose worker was
   lost.
 
+A stopped sweep (Ctrl-C, SIGTERM, SIGHUP, an error) ends the workers of its pool at once,
+and a worker ends with its parent however the parent ends: no worker outlives its sweep.
+
 Progress goes to stderr: a tqdm bar on a terminal, a line every ~10 % otherwise, nothing
 with ``set_quiet(True)``.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -31,6 +35,7 @@ from functools import lru_cache
 from typing import Any, Callable, Iterable
 
 from .errors import InputError
+from .processes import die_with_parent
 
 MIN_PARALLEL = 4            # fewer tasks than this run in this process
 DASK_RETRIES = 3            # resubmissions of a task whose worker died
@@ -119,11 +124,36 @@ def pmap(fn: Callable[[Any], Any], tasks: Iterable, desc: str | None = None,
                 out.append(fn(t))
                 progress.update()
             return out
-        with ProcessPoolExecutor(min(workers, len(tasks)),
-                                 mp_context=mp.get_context("fork")) as pool:
+        pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=mp.get_context("fork"),
+                                   initializer=_pool_worker)
+        try:
             return _collect([pool.submit(fn, t) for t in tasks], progress)
+        except BaseException:
+            _end_workers(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     finally:
         progress.close()
+
+
+def _pool_worker() -> None:
+    """A worker of the local pool: a stop is its parent's to handle (SIGINT and SIGHUP, sent
+    to the terminal's whole process group, are ignored here), and it ends with its parent,
+    however the parent ends (SIGTERM at its default action)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent()
+
+
+def _end_workers(pool: ProcessPoolExecutor) -> None:
+    """A sweep stopped (Ctrl-C, SIGTERM, an error): end its workers now instead of waiting
+    for the tasks they are in. (concurrent.futures has no public call for it: its worker
+    processes are ``_processes``.)"""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
 
 
 def parse_cluster(spec: str | None) -> tuple[str, Any]:

@@ -1,0 +1,104 @@
+"""How the project's processes start and stop: cleanly, from the first instant to the last.
+
+Every console script enters through ``run``. A program's modules (scipy, Pinocchio, rclpy)
+take seconds to import on a loaded machine: Python's own SIGINT handler would turn a
+Ctrl-C that comes meanwhile into a traceback out of some library's import, and SIGTERM or
+SIGHUP would kill the process by signal. ``run`` imports only ``signal``, ``ctypes`` and
+``importlib`` itself, handles SIGINT, SIGTERM and SIGHUP while the program's module is
+imported, and ends a program stopped there with its own status (0 for a node, as after any
+stop; 130 for a command) and at most one line. After the import:
+
+* a node's handlers are its ``run_node``'s (a stop sets a flag, the node closes, status 0);
+* a command (``interrupt=True``) gets KeyboardInterrupt for all three signals, so that a
+  SIGTERM or SIGHUP takes the path a Ctrl-C takes: its sweeps stop their workers, its
+  cluster is closed, it prints ``interrupted`` and exits 130.
+
+A child process the project starts (a node of the launcher, a worker of a sweep's pool)
+calls ``die_with_parent``: the kernel sends it SIGTERM when its parent ends, however the
+parent ends (even SIGKILL), so that no child outlives the program that started it.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib
+import os
+import signal
+import sys
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+PR_SET_PDEATHSIG = 1        # prctl(2) option: the signal a child gets when its parent dies
+
+
+class _StoppedWhileStarting(BaseException):
+    """Raised by a stop signal while the program's module is imported."""
+
+
+def _stop(_signum, _frame) -> None:
+    raise _StoppedWhileStarting
+
+
+def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
+        interrupt: bool = False):
+    """Import ``"module:function"`` with stop signals handled and return what the function
+    returns. A stop during the import exits with ``stopped_status`` after printing
+    ``stopped_line`` (if any) on stderr. Afterwards the handlers there were are restored,
+    or with ``interrupt`` every stop signal raises KeyboardInterrupt."""
+    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS}
+    module, _, function = target.partition(":")
+    try:
+        main = getattr(importlib.import_module(module), function)
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.default_int_handler if interrupt else handler)
+    except _StoppedWhileStarting:
+        for sig in STOP_SIGNALS:             # a second signal now changes nothing
+            signal.signal(sig, signal.SIG_IGN)
+        if stopped_line:
+            say(stopped_line)
+        sys.exit(stopped_status)
+    return main()
+
+
+def say(line: str) -> None:
+    """One line on stderr; a terminal that went away (SIGHUP) is no reason for a traceback."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+
+
+def die_with_parent() -> None:
+    """In a child process: SIGTERM from the kernel when the parent dies (PR_SET_PDEATHSIG),
+    however it dies. A parent that died before the call ends the child at once."""
+    parent = os.getppid()
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent or parent == 1:
+        os._exit(0)
+
+
+def handles_stop(pid: int) -> bool:
+    """Whether process ``pid`` handles SIGTERM itself yet (``SigCgt`` of /proc/PID/status):
+    a program entered through ``run`` does from before its first import. A signal sent
+    earlier would meet Python's own start-up. True where /proc cannot tell."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return True
+
+
+def await_handlers(pids, timeout: float = 2.0) -> None:
+    """Wait up to ``timeout`` [s] until every process of ``pids`` handles stop signals, so
+    that a stop sent right after a start is as clean as a later one."""
+    import time
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not all(handles_stop(p) for p in pids):
+        time.sleep(0.01)
+
+
+def biped():
+    """The ``biped`` command."""
+    return run("biped_core.cli:main", 130, "biped: interrupted", interrupt=True)
