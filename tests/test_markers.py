@@ -108,6 +108,14 @@ def test_the_report_animates_the_walk(demo_runs):
     out = demo_runs[0] / "report"
     with Image.open(out / "walk.gif") as gif:
         assert gif.n_frames >= 50
+        frames = []
+        for k in (0, gif.n_frames // 2, gif.n_frames - 1):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("L"), dtype=float))
+    # The robot moves over the drawn-once scene: frames differ, and each has a robot in it
+    # (dark link pixels) on the light background.
+    assert np.abs(frames[0] - frames[1]).mean() > 0.1 and np.abs(frames[1] - frames[2]).mean() > 0.1
+    assert all((f < 100).sum() > 200 for f in frames)
     with Image.open(out / "footprints.png") as png:
         assert png.size[0] > 200
     summary = json.loads((out / "summary.json").read_text())
