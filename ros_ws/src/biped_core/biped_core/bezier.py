@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .model import NQ, theta, theta_dot
 
@@ -88,17 +89,28 @@ class Bump:
         object.__setattr__(self, "_span", span)
         object.__setattr__(self, "_c", 1.0 / (tm * tm * (1.0 - tm) ** 3))
 
+    @property
+    def shape(self) -> tuple[float, float, float]:
+        """(theta_start, span, scale c): what ``bump_values`` needs."""
+        return self.theta_start, self._span, self._c
+
     def evaluate(self, th: float) -> tuple[float, float, float]:
-        span = self._span
-        tau = (th - self.theta_start) / span
-        if tau >= 1.0:
-            return 0.0, 0.0, 0.0
-        c = self._c
-        r = 1.0 - tau
-        p = c * tau * tau * r ** 3
-        dp = c * (2.0 * tau * r ** 3 - 3.0 * tau * tau * r * r) / span
-        ddp = c * (2.0 * r ** 3 - 12.0 * tau * r * r + 6.0 * tau * tau * r) / span ** 2
-        return p, dp, ddp
+        return bump_values(th, self.theta_start, self._span, self._c)
+
+
+@njit(cache=True)
+def bump_values(th: float, start: float, span: float, c: float) -> tuple[float, float, float]:
+    """p, dp/dtheta and d2p/dtheta2 of the bump p(tau) = c tau^2 (1 - tau)^3 of ``Bump``,
+    tau = (theta - start)/span, continued by zero beyond tau = 1. Compiled (numba): the
+    closed loop's right-hand side calls it from compiled code."""
+    tau = (th - start) / span
+    if tau >= 1.0:
+        return 0.0, 0.0, 0.0
+    r = 1.0 - tau
+    p = c * tau * tau * r ** 3
+    dp = c * (2.0 * tau * r ** 3 - 3.0 * tau * tau * r * r) / span
+    ddp = c * (2.0 * r ** 3 - 12.0 * tau * r * r + 6.0 * tau * tau * r) / span ** 2
+    return p, dp, ddp
 
 
 def shaping_bump(theta_ini: float, theta_f: float) -> Bump:

@@ -20,14 +20,20 @@ actuated accelerations as an affine function of q1's, ddq_a = a + b ddq1 (theta 
 on q1 and q3 only), and the two unactuated rows of eq. (1) then leave a 2 x 2 system in
 ddq1 and ddq2. The decoupling matrix LgLf y is singular exactly when that system is, or
 when 1 + h3'/2 = 0 (h3 the stance knee's profile).
+
+That algebra, ``closed_loop_field``, is compiled (numba, cached on disk): it is the
+inner loop of every step the core integrates, and in Python its few hundred operations on
+small vectors cost eight times Pinocchio's D and H. ``NUMBA_DISABLE_JIT=1`` runs the same
+function as plain Python (for a debugger).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .bezier import Bezier, Bump, bezier_between, shaping_bump, transition_bump
+from .bezier import Bezier, Bump, bezier_between, bump_values, shaping_bump, transition_bump
 from .model import NQ, NU, BipedModel
 from .modes import StepMode
 from .params import ControlParams
@@ -45,24 +51,27 @@ class Output:
     def __post_init__(self):
         # Power coefficients of the Bezier stacked over the bump amplitude: one (3x5)@(5x6)
         # product per evaluation gives h and its two theta-derivatives.
-        object.__setattr__(self, "_coef", np.vstack([self.bezier.power_coefficients,
-                                                     self.amplitude]))
+        coef = np.ascontiguousarray(np.vstack([self.bezier.power_coefficients,
+                                               self.amplitude]))
+        object.__setattr__(self, "_coef", coef)
+        bz = self.bezier
+        object.__setattr__(self, "_shape", (bz.theta_ini, 1.0 / (bz.theta_f - bz.theta_ini),
+                                            *self.bump.shape))
 
     @property
     def coefficients(self) -> np.ndarray:
         """(5, 6): the Bezier's power coefficients over the bump amplitude."""
         return self._coef
 
-    def basis_rows(self, th: float) -> tuple[list[float], list[float], list[float]]:
-        """d^j/dtheta^j of [1, s, s^2, s^3, bump(theta)], j = 0, 1, 2, as plain floats: h
-        and its derivatives are these rows times ``coefficients``."""
-        bz = self.bezier
-        d1 = 1.0 / (bz.theta_f - bz.theta_ini)
-        s = (th - bz.theta_ini) * d1
-        d2 = d1 * d1
-        p, dp, ddp = self.bump.evaluate(th)
-        return ([1.0, s, s * s, s * s * s, p], [0.0, d1, 2.0 * s * d1, 3.0 * s * s * d1, dp],
-                [0.0, 0.0, 2.0 * d2, 6.0 * s * d2, ddp])
+    @property
+    def shape(self) -> tuple[float, float, float, float, float]:
+        """(theta_ini, 1/(theta_f - theta_ini), bump start, bump span, bump scale)."""
+        return self._shape
+
+    def basis_rows(self, th: float) -> tuple[tuple[float, ...], ...]:
+        """d^j/dtheta^j of [1, s, s^2, s^3, bump(theta)], j = 0, 1, 2: h and its derivatives
+        are these rows times ``coefficients``."""
+        return basis_rows(th, *self._shape)
 
     def derivatives(self, th: float) -> np.ndarray:
         """(3, 6) array: rows h, dh/dtheta, d2h/dtheta2 at theta."""
@@ -110,42 +119,22 @@ class Controller:
         """
         return self._solve(output, x)[0]
 
+    def field(self, output: Output, x: np.ndarray, cost: bool = False):
+        """(dx/dt, D, H) of the closed loop at x; with ``cost``, x has a 17th entry and dx/dt
+        ends with ||u||^2 (the running cost of eq. (10)). D and H are Pinocchio's buffers,
+        valid until the next call."""
+        x = np.ascontiguousarray(x, dtype=float)    # one compiled signature, not several
+        D, H = self.model.dynamics_terms(x[:NQ], x[NQ:2 * NQ])
+        dx, ok = closed_loop_field(x, D, H, output.coefficients, *output.shape, self.kp,
+                                   self.kd, cost)
+        if not ok:
+            raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
+        return dx, D, H
+
     def _solve(self, output: Output, x: np.ndarray):
-        """(ddq, D, H) of the closed loop at x. The small algebra runs on Python floats: on
-        vectors of six, one numpy call costs more than the arithmetic it does."""
-        q, dq = x[:NQ], x[NQ:]
-        D, H = self.model.dynamics_terms(q, dq)
-        xl = x.tolist()
-        th = -xl[0] - 0.5 * xl[2]
-        dth = -xl[8] - 0.5 * xl[10]
-        b0, b1, b2 = output.basis_rows(th)         # d^j/dtheta^j of [1, s, s^2, s^3, bump]
-        kp, kd = self.kp, self.kd
-        kdd, dd = kd * dth, dth * dth
-        rw = [kp * u + kdd * v + dd * w for u, v, w in zip(b0, b1, b2)]
-        # kp h + kd dth h' + dth^2 h'' and h' for the six joints, in one product:
-        wh, dh = (np.array((rw, b1)) @ output.coefficients).tolist()
-        # ddq_a = h' ddtheta + w with w = h'' dth^2 - kp y - kd dy (y = qa - h,
-        # dy = dqa - h' dth), and ddtheta = -ddq1 - ddq3/2: ddq_a = a + b ddq1.
-        w = [wh[j] - kp * xl[2 + j] - kd * xl[10 + j] for j in range(NU)]
-        den = 1.0 + 0.5 * dh[0]
-        if den == 0.0:
-            raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
-        f = 0.5 * w[0] / den
-        a = [w[j] - f * dh[j] for j in range(NU)]
-        b = [-dh[j] / den for j in range(NU)]
-        # The unactuated rows: D[0:2, 0:2] [ddq1, ddq2] + D[0:2, 2:] (a + b ddq1) = -H[0:2].
-        (db0, da0), (db1, da1) = (D[:2, 2:] @ np.array((b, a)).T).tolist()
-        h0, h1 = H[:2].tolist()
-        a00, a01, a10, a11 = (D[:2, :2]).ravel().tolist()
-        a00 += db0
-        a10 += db1
-        r0, r1 = -h0 - da0, -h1 - da1
-        det = a00 * a11 - a01 * a10
-        if det == 0.0:
-            raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
-        dd1 = (r0 * a11 - a01 * r1) / det
-        dd2 = (a00 * r1 - a10 * r0) / det
-        return np.array([dd1, dd2] + [a[j] + dd1 * b[j] for j in range(NU)]), D, H
+        """(ddq, D, H) of the closed loop at x."""
+        dx, D, H = self.field(output, x)
+        return dx[NQ:], D, H
 
     def closed_loop(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, ddq) of the closed loop at state x; u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
@@ -156,3 +145,91 @@ class Controller:
         """u of eq. (11) (or eq. (22) for a transition output) at state x."""
         return self.closed_loop(output, x)[0]
 
+
+
+@njit(cache=True)
+def basis_rows(th: float, th_i: float, inv_span: float, b_start: float, b_span: float,
+               b_c: float):
+    """d^j/dtheta^j of [1, s, s^2, s^3, bump(theta)], j = 0, 1, 2, s = (theta - theta_ini)
+    / (theta_f - theta_ini): the basis of h (eqs. 12, 23) and its two derivatives."""
+    d1 = inv_span
+    s = (th - th_i) * d1
+    d2 = d1 * d1
+    p, dp, ddp = bump_values(th, b_start, b_span, b_c)
+    return ((1.0, s, s * s, s * s * s, p), (0.0, d1, 2.0 * s * d1, 3.0 * s * s * d1, dp),
+            (0.0, 0.0, 2.0 * d2, 6.0 * s * d2, ddp))
+
+
+@njit(cache=True)
+def closed_loop_field(x, D, H, coef, th_i, inv_span, b_start, b_span, b_c, kp, kd, cost):
+    """dx/dt of the closed loop of eq. (11)/(22) at x (16 entries; 17 with ``cost``, the last
+    ||u||^2), given D and H of eq. (1) at x and the output's coefficients and shape; and
+    whether the decoupling matrix was regular (False: dx/dt is not defined).
+
+    ddq_a = h' ddtheta + w, w = h'' dth^2 - kp y - kd dy, ddtheta = -ddq1 - ddq3/2, so
+    ddq_a = a + b ddq1; the unactuated rows D[0:2] ddq = -H[0:2] then give ddq1, ddq2."""
+    n = 2 * NQ
+    dx = np.empty(n + 1 if cost else n)
+    th = -x[0] - 0.5 * x[2]
+    dth = -x[8] - 0.5 * x[10]
+    b0, b1, b2 = basis_rows(th, th_i, inv_span, b_start, b_span, b_c)
+    kdd, dd = kd * dth, dth * dth
+    rw = np.empty(5)
+    for k in range(5):
+        rw[k] = kp * b0[k] + kdd * b1[k] + dd * b2[k]
+    wh = np.zeros(NU)           # kp h + kd dth h' + dth^2 h''
+    dh = np.zeros(NU)           # h'
+    for k in range(5):
+        for j in range(NU):
+            wh[j] += rw[k] * coef[k, j]
+            dh[j] += b1[k] * coef[k, j]
+    den = 1.0 + 0.5 * dh[0]
+    if den == 0.0:
+        return dx, False
+    f = 0.5 * (wh[0] - kp * x[2] - kd * x[10]) / den
+    a = np.empty(NU)
+    b = np.empty(NU)
+    for j in range(NU):
+        a[j] = wh[j] - kp * x[2 + j] - kd * x[10 + j] - f * dh[j]
+        b[j] = -dh[j] / den
+    db0 = da0 = db1 = da1 = 0.0
+    for j in range(NU):
+        db0 += D[0, 2 + j] * b[j]
+        da0 += D[0, 2 + j] * a[j]
+        db1 += D[1, 2 + j] * b[j]
+        da1 += D[1, 2 + j] * a[j]
+    a00, a01 = D[0, 0] + db0, D[0, 1]
+    a10, a11 = D[1, 0] + db1, D[1, 1]
+    r0, r1 = -H[0] - da0, -H[1] - da1
+    det = a00 * a11 - a01 * a10
+    if det == 0.0:
+        return dx, False
+    dd1 = (r0 * a11 - a01 * r1) / det
+    dd2 = (a00 * r1 - a10 * r0) / det
+    for i in range(NQ):
+        dx[i] = x[NQ + i]
+    dx[NQ] = dd1
+    dx[NQ + 1] = dd2
+    for j in range(NU):
+        dx[NQ + 2 + j] = a[j] + dd1 * b[j]
+    if cost:
+        uu = 0.0
+        for j in range(NU):       # u = (D ddq + H)[2:], eq. (1) with B = [0; I]
+            u = H[2 + j]
+            for k in range(NQ):
+                u += D[2 + j, k] * dx[NQ + k]
+            uu += u * u
+        dx[n] = uu
+    return dx, True
+
+
+def compile_kernels() -> None:
+    """Compile the closed loop's kernels into numba's disk cache (``make setup`` does): the
+    first compilation takes tens of seconds, a cached load a fraction of one."""
+    x = np.zeros(2 * NQ + 1)
+    x[8] = -1.0
+    for cost in (False, True):
+        closed_loop_field(x if cost else x[:2 * NQ].copy(), np.eye(NQ), np.zeros(NQ),
+                          np.zeros((5, NU)), 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, cost)
+    basis_rows(0.5, 0.0, 1.0, 0.0, 1.0, 1.0)
+    bump_values(0.5, 0.0, 1.0, 1.0)

@@ -51,9 +51,9 @@ class Simulator:
 
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            ddq, D, H = ctrl._solve(output, x)
-            self._last = (x, ddq, D, H)
-            return np.concatenate((x[NQ:], ddq))
+            dx, D, H = ctrl.field(output, x)
+            self._last = (x, dx[NQ:], D, H)
+            return dx
         return rhs
 
     def _reuse(self, y: np.ndarray):
@@ -73,10 +73,9 @@ class Simulator:
 
         def rhs(_t: float, y: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            ddq, D, H = ctrl._solve(output, y[:NX])
-            self._last = (y, ddq, D, H)
-            u = D[2:] @ ddq + H[2:]
-            return np.concatenate((y[NQ:NX], ddq, (u @ u,)))
+            dy, D, H = ctrl.field(output, y, cost=True)
+            self._last = (y, dy[NQ:NX], D, H)
+            return dy
         return rhs
 
     # ---- one step --------------------------------------------------------------------
