@@ -19,7 +19,7 @@ try:
 
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import lockstep_node, run_node
-    from biped_core.control import Controller, Output
+    from biped_core.control import Controller, Output, compile_kernels
     from biped_core.model import BipedModel
     from biped_core.params import load_params
     from biped_interfaces.msg import Fault, TorqueCommand
@@ -37,6 +37,7 @@ class ControllerNode(Node):
                 description="robot parameter file ('' = shipped robot.yaml)")).value
         params = load_params(params_file or None)
         self.controller = Controller(BipedModel(params.robot), params.control)
+        compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.run_id: int | None = None     # the run of the latest StepCommand
         self.plans: dict = {}              # step -> (stamp of its first tick, StepPlan)
         self.outputs: dict[int, Output] = {}
