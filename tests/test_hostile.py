@@ -134,6 +134,30 @@ def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig):
     assert read_log(out / "run.mcap").complete
 
 
+def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(tmp_path):
+    """Ctrl-C as soon as the recorder's process exists (it still imports its modules): the
+    nodes stop without a traceback, and the launcher says whether a log was written."""
+    proc = rosutil.start_launcher(tmp_path / "run", "--scenario", DEMO)
+    log = tmp_path / "run.log"
+    deadline = time.monotonic() + 60
+    while not rosutil.session_processes(["/biped_recorder "]) and \
+            time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(60)
+    text = log.read_text()
+    assert proc.returncode == 130, text
+    assert rosutil.no_leftover_processes() == []
+    out = tmp_path / "run"
+    for f in [log, *(out / "logs").glob("*.log")]:
+        assert "Traceback" not in f.read_text(), f
+    if (out / "run.mcap").is_file():
+        assert read_log(out / "run.mcap").complete
+        assert "interrupted before the scenario ended" in text
+    else:
+        assert "interrupted before the recorder had written" in text
+
+
 def test_children_never_outlive_a_killed_launcher(tmp_path):
     proc, _ = walking_launcher(tmp_path, settle=0.0)
     proc.kill()

@@ -157,6 +157,12 @@ def cmd_launch(args) -> int:
             failure = failure or system.death(name, code)
             if name not in failure:
                 _say(f"biped-ros: {system.death(name, code, ' at the stop')}", err=True)
+    if system.record and not system.log_path.is_file():
+        if interrupted and failure is None:      # stopped while the recorder was starting
+            _say(f"biped-ros: interrupted before the recorder had written "
+                 f"{system.log_path}", err=True)
+            return 130
+        failure = failure or f"the recorder wrote no log {system.log_path}"
     if args.report and system.record and system.log_path.is_file():
         failure = report(system.log_path, out, failure, args.params)
     if failure is not None:
