@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from . import analysis, experiments, robustness
-from .errors import BipedError
+from .errors import BipedError, ComputationError
 from .library import load_library, save_library
 from .modes import SimMode
 from .params import load_params
@@ -570,6 +570,9 @@ def main(argv: list[str] | None = None) -> int:
         set_quiet(getattr(args, "quiet", False))
         with cluster(spec):
             args.func(args)
+    except ComputationError as exc:             # valid input, a goal not reached
+        print(f"biped: failed: {exc}", file=sys.stderr)
+        return 1
     except BipedError as exc:
         print(f"biped: error: {exc}", file=sys.stderr)
         return 2

@@ -1,4 +1,5 @@
-"""Errors the core raises for bad input: each carries a message meant for a user."""
+"""Errors the core raises: each carries a message meant for a user. Bad input (the CLI's exit
+status 2) and a computation that did not reach its goal (``ComputationError``, status 1)."""
 
 
 class BipedError(Exception):
@@ -15,3 +16,8 @@ class InputError(BipedError):
 
 class UnknownGaitError(BipedError):
     """A gait name that the library does not hold."""
+
+
+class ComputationError(BipedError):
+    """A computation on valid input did not reach its goal: a design with no feasible
+    result, a Newton solve that did not converge. Not the user's input's fault."""

@@ -12,7 +12,7 @@ from scipy.optimize import minimize
 
 from . import constraints as C
 from . import finite_diff
-from .errors import BipedError
+from .errors import ComputationError
 from .gait import nominal_step, zero_dynamics_values
 from .hybrid import Simulator
 from .model import NQ, theta_dot
@@ -237,7 +237,7 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
             # the polished point (a fresh model, the same box).
             z0 = fp.x
     if best is None:
-        raise BipedError(f"gait design for L = {spec.step_length} m failed from every start")
+        raise ComputationError(f"gait design for L = {spec.step_length} m failed from every start")
     best.seconds = time.perf_counter() - t0
     best.evaluations = count[0]
     return best

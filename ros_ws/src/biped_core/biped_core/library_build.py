@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .dlqr import closed_loop_eigenvalues, dlqr_gains
-from .errors import BipedError
+from .errors import BipedError, ComputationError
 from .gait import nominal_step
 from .gait_design import GaitSpec, design_gait
 from .hybrid import Simulator
@@ -53,7 +53,7 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
     res = design_gait(params, spec, starts, progress=say, box_scale=box_scale, maxiter=maxiter,
                       restarts=restarts)
     if not res.feasible:
-        raise BipedError(f"gait {name}: no feasible design for L = {spec.step_length} m "
+        raise ComputationError(f"gait {name}: no feasible design for L = {spec.step_length} m "
                          f"({res.message})")
     design = {"step_length_target": spec.step_length, "speed_target": spec.speed,
               "cost": res.cost, "margins": {k: float(v) for k, v in res.margins.items()},

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import finite_diff
 from .control import event_output
-from .errors import BipedError
+from .errors import BipedError, ComputationError
 from .hybrid import Simulator
 from .model import NQ, NU, NX
 from .parallel import pmap, simulator
@@ -133,7 +133,7 @@ def closed_loop_fixed_point(params, x_desired: np.ndarray, settings: StepSetting
         history.append(float(np.linalg.norm(r)))
     if history[-1] < 1e3 * tol:
         return FixedPointResult(x, history[-1], max_iter, tuple(history))
-    raise BipedError(f"closed-loop fixed point did not converge: residual history {history}")
+    raise ComputationError(f"closed-loop fixed point did not converge: residual history {history}")
 
 
 def periodicity_residual(sim: Simulator, x: np.ndarray, settings: StepSettings) -> np.ndarray:
@@ -179,4 +179,4 @@ def periodic_gait(params, x0: np.ndarray, settings: StepSettings, tol: float = 1
         x = x - Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
         r = residual(x, poincare_map(sim, x, x, zero, strict))
         history.append(float(np.linalg.norm(r)))
-    raise BipedError(f"periodic-gait Newton did not converge: residual history {history}")
+    raise ComputationError(f"periodic-gait Newton did not converge: residual history {history}")
