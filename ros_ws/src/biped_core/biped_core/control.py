@@ -146,7 +146,6 @@ class Controller:
         return self.closed_loop(output, x)[0]
 
 
-
 @njit(cache=True)
 def basis_rows(th: float, th_i: float, inv_span: float, b_start: float, b_span: float,
                b_c: float):
