@@ -19,6 +19,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from biped_core.processes import say
+
 NOT_SOURCED = ("biped-ros: cannot import {name!r}: the workspace is not sourced. Run "
                "`. tools/env.sh` from the repository (it is what `make demo` does).")
 
@@ -33,11 +35,8 @@ def _imports():
 
 
 def _say(text: str, err: bool = False) -> None:
-    """Print a line; a terminal that went away (SIGHUP) is no reason for a traceback."""
-    try:
-        print(text, file=sys.stderr if err else sys.stdout, flush=True)
-    except OSError:
-        pass
+    """A line on stdout (or stderr), as every program of the project prints one."""
+    say(text, err)
 
 
 def _init_rclpy() -> None:

@@ -58,10 +58,11 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     return main()
 
 
-def say(line: str) -> None:
-    """One line on stderr; a terminal that went away (SIGHUP) is no reason for a traceback."""
+def say(line: str, err: bool = True) -> None:
+    """One line on stderr (or stdout); a terminal that went away (SIGHUP) is no reason for a
+    traceback."""
     try:
-        print(line, file=sys.stderr, flush=True)
+        print(line, file=sys.stderr if err else sys.stdout, flush=True)
     except OSError:
         pass
 
