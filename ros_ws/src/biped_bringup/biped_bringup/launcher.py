@@ -17,6 +17,7 @@ import subprocess
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import rclpy
@@ -121,7 +122,8 @@ class System:
                 self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
-                                                    preexec_fn=die_with_parent)
+                                                    preexec_fn=partial(die_with_parent,
+                                                                       os.getpid()))
 
     def dead(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}

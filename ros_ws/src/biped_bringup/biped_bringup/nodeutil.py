@@ -25,8 +25,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from biped_core.errors import BipedError
+from biped_core.processes import STOP_SIGNALS
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 COLD_PERIOD = 0.02      # [s] how often the lockstep loop also serves the node's other entities
 HEARTBEAT = 0.1         # [s] a node wakes at least this often, so that a signal is seen
 

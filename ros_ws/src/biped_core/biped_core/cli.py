@@ -571,10 +571,10 @@ def main(argv: list[str] | None = None) -> int:
         with cluster(spec):
             args.func(args)
     except ComputationError as exc:             # valid input, a goal not reached
-        print(f"biped: failed: {exc}", file=sys.stderr)
+        say(f"biped: failed: {exc}")
         return 1
     except BipedError as exc:
-        print(f"biped: error: {exc}", file=sys.stderr)
+        say(f"biped: error: {exc}")
         return 2
     except KeyboardInterrupt:                   # Ctrl-C, SIGTERM or SIGHUP (processes.run)
         say("biped: interrupted")

@@ -144,7 +144,7 @@ def _pool_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    die_with_parent()
+    die_with_parent(mp.parent_process().pid)
 
 
 def _end_workers(pool: ProcessPoolExecutor) -> None:

@@ -67,13 +67,13 @@ def say(line: str, err: bool = True) -> None:
         pass
 
 
-def die_with_parent() -> None:
-    """In a child process: SIGTERM from the kernel when the parent dies (PR_SET_PDEATHSIG),
-    however it dies. A parent that died before the call ends the child at once."""
-    parent = os.getppid()
+def die_with_parent(parent: int) -> None:
+    """In a child process of ``parent`` (its pid): SIGTERM from the kernel when the parent
+    dies (PR_SET_PDEATHSIG), however it dies. A parent that died before the call (the child
+    was adopted since) ends the child at once."""
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != parent or parent == 1:
+    if os.getppid() != parent:
         os._exit(0)
 
 
