@@ -32,7 +32,7 @@ $(STAMP_WS): $(STAMP_VENV) $(WS_SOURCES)
 		--base-paths src $(addprefix ../,$(NODE_PKGS)) \
 		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(VENV)/bin/python -DBUILD_TESTING=OFF \
 		--event-handlers console_cohesion- summary+
-	$(ENV) python -c "from biped_core.control import compile_kernels; compile_kernels()"
+	$(ENV) python -c "from biped_core.integrator import compile_kernels; compile_kernels()"
 	@touch $@
 
 DEMO_SCENARIO := ros_ws/src/biped_bringup/config/demo_scenario.yaml

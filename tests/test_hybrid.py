@@ -85,3 +85,56 @@ def test_a_collapsing_hip_is_a_fall(sim, library, settings):
     rec = sim.simulate_step(g.x_plus, event_output(g.x_plus, g.x_star, np.zeros(NU)),
                             settings(hip_height_min=0.536))
     assert not rec.impacted and "stance hip below" in rec.fall
+
+
+def _integrate(solver):
+    pieces = []
+    while solver.status == "running":
+        solver.step()
+        pieces.append(solver.dense_output())
+    return pieces
+
+
+@pytest.mark.parametrize("cost", [False, True])
+def test_compiled_stages_integrate_as_scipys_dop853(sim, library, cost):
+    """The core's integrator is scipy's DOP853 with compiled stages: the same steps and the
+    same solution between them, far inside the tolerance. The steps agree to the rounding
+    that the closed loop's high gains amplify in the error estimate: relative 1e-6 in the
+    step sizes, so that the sliver before the end may be one step more or less."""
+    from scipy.integrate import DOP853
+
+    from biped_core.integrator import ClosedLoopDOP853
+    g = library.gait("gait2")
+    out = event_output(g.x_plus, g.x_star, np.full(NU, 0.02))
+    rhs = sim.closed_loop_cost_rhs(out) if cost else sim.closed_loop_rhs(out)
+    y0 = np.append(g.x_plus, 0.0) if cost else g.x_plus
+    ref = DOP853(rhs, 0.0, y0, 0.25, rtol=1e-10, atol=1e-10)
+    ours = ClosedLoopDOP853(rhs, y0, 0.25, 1e-10, 1e-10, sim.controller, out, cost)
+    a, b = _integrate(ref), _integrate(ours)
+    assert ours.status == ref.status == "finished"
+    assert abs(len(a) - len(b)) <= 1 and len(a) > 20
+    assert abs(ours.fused_evals - (ref.nfev - ours.nfev)) <= 12
+    m = min(len(a), len(b)) - 1
+    ta, tb = np.array([p.t for p in a]), np.array([p.t for p in b])
+    assert np.allclose(ta[:m], tb[:m], rtol=1e-5, atol=0)
+    ts = np.linspace(0.0, 0.25, 251)
+    ya = np.array([a[min(np.searchsorted(ta, t), len(a) - 1)](t) for t in ts])
+    yb = np.array([b[min(np.searchsorted(tb, t), len(b) - 1)](t) for t in ts])
+    assert np.abs(ya - yb).max() < 1e-11
+    assert np.allclose(ours.y, ref.y, rtol=0, atol=1e-11)
+
+
+def test_compiled_stages_report_a_singular_decoupling_matrix(sim, library):
+    """A state where LgLf y is singular stops the step with the closed loop's own error."""
+    from biped_core.integrator import ClosedLoopDOP853
+    g = library.gait("gait1")
+    out = event_output(g.x_plus, g.x_star, np.zeros(NU))
+    solver = ClosedLoopDOP853(sim.closed_loop_rhs(out), g.x_plus, 0.3, 1e-9, 1e-9,
+                              sim.controller, out)
+    coef = np.zeros_like(out.coefficients)
+    coef[1, 0] = -2.0                   # h_3' = -2 everywhere: 1 + h_3'/2 = 0
+    shape = out.shape.copy()
+    shape[1] = 1.0
+    solver._args = (coef, shape) + solver._args[2:]
+    with pytest.raises(np.linalg.LinAlgError, match="singular"):
+        solver.step()

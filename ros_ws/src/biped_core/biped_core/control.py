@@ -38,6 +38,8 @@ from .model import NQ, NU, BipedModel
 from .modes import StepMode
 from .params import ControlParams
 
+SINGULAR = "decoupling matrix LgLf y is singular"
+
 
 @dataclass(frozen=True)
 class Output:
@@ -55,8 +57,9 @@ class Output:
                                                self.amplitude]))
         object.__setattr__(self, "_coef", coef)
         bz = self.bezier
-        object.__setattr__(self, "_shape", (bz.theta_ini, 1.0 / (bz.theta_f - bz.theta_ini),
-                                            *self.bump.shape))
+        object.__setattr__(self, "_shape", np.array([bz.theta_ini,
+                                                     1.0 / (bz.theta_f - bz.theta_ini),
+                                                     *self.bump.shape]))
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -64,7 +67,7 @@ class Output:
         return self._coef
 
     @property
-    def shape(self) -> tuple[float, float, float, float, float]:
+    def shape(self) -> np.ndarray:
         """(theta_ini, 1/(theta_f - theta_ini), bump start, bump span, bump scale)."""
         return self._shape
 
@@ -125,10 +128,10 @@ class Controller:
         valid until the next call."""
         x = np.ascontiguousarray(x, dtype=float)    # one compiled signature, not several
         D, H = self.model.dynamics_terms(x[:NQ], x[NQ:2 * NQ])
-        dx, ok = closed_loop_field(x, D, H, output.coefficients, *output.shape, self.kp,
+        dx, ok = closed_loop_field(x, D, H, output.coefficients, output.shape, self.kp,
                                    self.kd, cost)
         if not ok:
-            raise np.linalg.LinAlgError("decoupling matrix LgLf y is singular")
+            raise np.linalg.LinAlgError(SINGULAR)
         return dx, D, H
 
     def _solve(self, output: Output, x: np.ndarray):
@@ -160,18 +163,24 @@ def basis_rows(th: float, th_i: float, inv_span: float, b_start: float, b_span: 
 
 
 @njit(cache=True)
-def closed_loop_field(x, D, H, coef, th_i, inv_span, b_start, b_span, b_c, kp, kd, cost):
+def closed_loop_field(x, D, H, coef, shape, kp, kd, cost):
     """dx/dt of the closed loop of eq. (11)/(22) at x (16 entries; 17 with ``cost``, the last
-    ||u||^2), given D and H of eq. (1) at x and the output's coefficients and shape; and
-    whether the decoupling matrix was regular (False: dx/dt is not defined).
+    ||u||^2), given D and H of eq. (1) at x, the output's coefficients and shape and the
+    gains; and whether the decoupling matrix was regular (False: dx/dt is not defined)."""
+    dx = np.empty(2 * NQ + 1 if cost else 2 * NQ)
+    return dx, field_into(dx, x, D, H, coef, shape, kp, kd, cost)
+
+
+@njit(cache=True)
+def field_into(dx, x, D, H, coef, shape, kp, kd, cost):
+    """``closed_loop_field`` written into ``dx``; returns whether LgLf y was regular.
 
     ddq_a = h' ddtheta + w, w = h'' dth^2 - kp y - kd dy, ddtheta = -ddq1 - ddq3/2, so
     ddq_a = a + b ddq1; the unactuated rows D[0:2] ddq = -H[0:2] then give ddq1, ddq2."""
     n = 2 * NQ
-    dx = np.empty(n + 1 if cost else n)
     th = -x[0] - 0.5 * x[2]
     dth = -x[8] - 0.5 * x[10]
-    b0, b1, b2 = basis_rows(th, th_i, inv_span, b_start, b_span, b_c)
+    b0, b1, b2 = basis_rows(th, shape[0], shape[1], shape[2], shape[3], shape[4])
     kdd, dd = kd * dth, dth * dth
     rw = np.empty(5)
     for k in range(5):
@@ -184,7 +193,7 @@ def closed_loop_field(x, D, H, coef, th_i, inv_span, b_start, b_span, b_c, kp, k
             dh[j] += b1[k] * coef[k, j]
     den = 1.0 + 0.5 * dh[0]
     if den == 0.0:
-        return dx, False
+        return False
     f = 0.5 * (wh[0] - kp * x[2] - kd * x[10]) / den
     a = np.empty(NU)
     b = np.empty(NU)
@@ -202,7 +211,7 @@ def closed_loop_field(x, D, H, coef, th_i, inv_span, b_start, b_span, b_c, kp, k
     r0, r1 = -H[0] - da0, -H[1] - da1
     det = a00 * a11 - a01 * a10
     if det == 0.0:
-        return dx, False
+        return False
     dd1 = (r0 * a11 - a01 * r1) / det
     dd2 = (a00 * r1 - a10 * r0) / det
     for i in range(NQ):
@@ -219,7 +228,7 @@ def closed_loop_field(x, D, H, coef, th_i, inv_span, b_start, b_span, b_c, kp, k
                 u += D[2 + j, k] * dx[NQ + k]
             uu += u * u
         dx[n] = uu
-    return dx, True
+    return True
 
 
 def compile_kernels() -> None:
@@ -229,6 +238,7 @@ def compile_kernels() -> None:
     x[8] = -1.0
     for cost in (False, True):
         closed_loop_field(x if cost else x[:2 * NQ].copy(), np.eye(NQ), np.zeros(NQ),
-                          np.zeros((5, NU)), 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, cost)
+                          np.zeros((5, NU)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0,
+                          cost)
     basis_rows(0.5, 0.0, 1.0, 0.0, 1.0, 1.0)
     bump_values(0.5, 0.0, 1.0, 1.0)

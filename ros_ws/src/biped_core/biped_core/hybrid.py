@@ -2,8 +2,9 @@
 
 Two modes share the events of ``events``:
 
-* ``continuous``: the closed loop of eq. (11)/(22) integrated with scipy's DOP853
-  (8th order, tolerances <= 1e-9); used for analysis (Poincare maps, design);
+* ``continuous``: the closed loop of eq. (11)/(22) integrated with DOP853 (8th order,
+  tolerances <= 1e-9; scipy's method with compiled stages, ``integrator``); used for
+  analysis (Poincare maps, design);
 * ``sampled``: the torque is computed at the control rate from the sampled state and held
   (zero-order hold) while the plant integrates: the ``Plant`` the ROS simulator runs, so
   that the offline sampled mode and the ROS loop are one loop.
@@ -17,10 +18,10 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import DOP853
 
 from .control import Controller, Output
 from .events import EventCache, advance
+from .integrator import ClosedLoopDOP853
 from .model import NQ, NX, BipedModel, as_state
 from .modes import SimMode
 from .plant import Plant
@@ -37,7 +38,6 @@ class Simulator:
         self.rhs_evals = 0
         self.events = EventCache(model)
         self._plant: Plant | None = None
-        self._last = None
         self._last_cost = float("nan")
 
     @classmethod
@@ -51,19 +51,19 @@ class Simulator:
 
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            dx, D, H = ctrl.field(output, x)
-            self._last = (x, dx[NQ:], D, H)
-            return dx
+            return ctrl.field(output, x)[0]
         return rhs
 
-    def _reuse(self, y: np.ndarray):
-        """(u, ddq) at the state ``y`` if the last right-hand side was evaluated there: the
-        solver's last stage of a step is its end point (FSAL), so the record need not
-        evaluate the closed loop again."""
-        last = self._last
-        if last is None or last[0] is not y:
+    @staticmethod
+    def _reuse(solver: ClosedLoopDOP853):
+        """(u, ddq) at the solver's state if its last right-hand side was evaluated there:
+        the last stage of a step is its end point (FSAL), so the record need not evaluate
+        the closed loop again."""
+        terms = solver.terms_at_y()
+        if terms is None:
             return None
-        _, ddq, D, H = last
+        D, H, dy = terms
+        ddq = dy[NQ:NX]
         return D[2:] @ ddq + H[2:], ddq
 
     def closed_loop_cost_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -73,9 +73,7 @@ class Simulator:
 
         def rhs(_t: float, y: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            dy, D, H = ctrl.field(output, y, cost=True)
-            self._last = (y, dy[NQ:NX], D, H)
-            return dy
+            return ctrl.field(output, y, cost=True)[0]
         return rhs
 
     # ---- one step --------------------------------------------------------------------
@@ -109,7 +107,8 @@ class Simulator:
             y0, rhs = np.append(x_plus, 0.0), self.closed_loop_cost_rhs(output)
         else:
             y0, rhs = x_plus, self.closed_loop_rhs(output)
-        solver = DOP853(rhs, 0.0, y0, settings.t_max, rtol=settings.rtol, atol=settings.atol)
+        solver = ClosedLoopDOP853(rhs, y0, settings.t_max, settings.rtol, settings.atol,
+                                  self.controller, output, settings.cost)
         grid = settings.record_dt
         self._last_cost = float("nan")
 
@@ -125,9 +124,12 @@ class Simulator:
             record_grid(solver.dense_output() if grid else None, ts[-1], t)
             ts.append(t)
             xs.append(y[:NX].copy())
-            loads.append(self._reuse(y))
+            loads.append(self._reuse(solver))
 
-        hit = advance(solver, events, g_prev, on_step, settings.max_steps)
+        try:
+            hit = advance(solver, events, g_prev, on_step, settings.max_steps)
+        finally:
+            self.rhs_evals += solver.fused_evals
         if hit is None:
             if settings.cost:
                 self._last_cost = float(solver.y[NX])
