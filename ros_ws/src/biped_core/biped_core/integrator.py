@@ -1,4 +1,7 @@
-"""The integrator of the closed loop of eq. (11)/(22): scipy's DOP853 with compiled stages.
+"""The core's integrators: scipy's explicit Runge-Kutta methods with compiled stages.
+
+The closed loop of eq. (11)/(22) is integrated with DOP853, the plant of eq. (2) over one
+control tick with RK45; both are scipy's methods, with the stage arithmetic compiled.
 
 Every continuous step of the core (Poincare maps, their Jacobians, gait and transition
 design) integrates the closed loop with DOP853 (Dormand-Prince 8(5,3), Hairer's method) at
@@ -14,12 +17,16 @@ Everything else is scipy's: the coefficients, the first step, the step-size cont
 loop of ``_step_impl`` below is scipy's ``RungeKutta._step_impl`` with that one call
 changed), the dense output and its three extra stages. The steps taken and the states they
 reach are therefore scipy's, to rounding (a test compares the two step by step).
+
+``plant_stage`` does the same for the zero-order-hold plant: one RK45 (Dormand-Prince
+5(4)) step of scipy's tableau over a control tick, with Pinocchio's ABA between the stages
+(``plant.Plant``).
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.integrate import DOP853
+from scipy.integrate import DOP853, RK45
 from scipy.integrate._ivp import dop853_coefficients as dop
 from scipy.integrate._ivp.rk import MAX_FACTOR, MIN_FACTOR, SAFETY
 
@@ -32,6 +39,21 @@ N_STAGES = dop.N_STAGES
 TABLEAU = np.vstack([dop.A[:N_STAGES, :N_STAGES], dop.B[None, :]])
 E3 = np.ascontiguousarray(dop.E3)
 E5 = np.ascontiguousarray(dop.E5)
+RK45_STAGES = RK45.n_stages
+# Rows 1..5: the stages (A, padded to six columns); row 6: the weights B of the solution.
+RK45_TABLEAU = np.vstack([np.hstack([RK45.A, np.zeros((RK45_STAGES, 1))]), RK45.B[None, :]])
+RK45_E = np.ascontiguousarray(RK45.E)
+
+
+@njit(cache=True)
+def next_stage_state(K, s, row, y, h, ys):
+    """ys = y + h sum_{j <= s} row[j] K[j]: the state of the stage after stage s (row: its
+    line of the tableau), as scipy's rk_step forms it."""
+    for i in range(ys.shape[0]):
+        acc = 0.0
+        for j in range(s + 1):
+            acc += K[j, i] * row[j]
+        ys[i] = y[i] + acc * h
 
 
 @njit(cache=True)
@@ -47,12 +69,7 @@ def closed_loop_stage(s, K, ys, y, h, D, H, coef, shape, kp, kd, cost, rtol, ato
     if s > 0 and not field_into(K[s], ys, D, H, coef, shape, kp, kd, cost):
         return -1.0
     if s < N_STAGES:
-        row = TABLEAU[s + 1]
-        for i in range(n):
-            acc = 0.0
-            for j in range(s + 1):
-                acc += K[j, i] * row[j]
-            ys[i] = y[i] + acc * h
+        next_stage_state(K, s, TABLEAU[s + 1], y, h, ys)
         return 0.0
     e5 = e3 = 0.0
     for i in range(n):
@@ -67,6 +84,31 @@ def closed_loop_stage(s, K, ys, y, h, D, H, coef, shape, kp, kd, cost, rtol, ato
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * n)
+
+
+@njit(cache=True)
+def plant_stage(s, K, ys, y, h, ddq, rtol, atol):
+    """Stage s of scipy's RK45 step from y with step h on the plant x' = (dq, ddq): K[s] =
+    (dq of ``ys``, ``ddq``, Pinocchio's ABA at ``ys``), not for s = 0 (K[0] is known).
+    For s < 6, ``ys`` then becomes the next stage's state and 0.0 is returned; at s = 6,
+    ``ys`` is the step's solution and the result scipy's error norm of the step."""
+    n = ys.shape[0]
+    nq = n // 2
+    if s > 0:
+        for i in range(nq):
+            K[s, i] = ys[nq + i]
+            K[s, nq + i] = ddq[i]
+    if s < RK45_STAGES:
+        next_stage_state(K, s, RK45_TABLEAU[s + 1], y, h, ys)
+        return 0.0
+    acc = 0.0
+    for i in range(n):
+        e = 0.0
+        for j in range(RK45_STAGES + 1):
+            e += K[j, i] * RK45_E[j]
+        e = e * h / (atol + max(abs(y[i]), abs(ys[i])) * rtol)
+        acc += e * e
+    return np.sqrt(acc / n)
 
 
 class ClosedLoopDOP853(DOP853):
@@ -177,3 +219,5 @@ def compile_kernels() -> None:
         closed_loop_stage(1, K, ys, ys.copy(), 1e-3, np.eye(NQ), np.zeros(NQ),
                           np.zeros((5, 6)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0,
                           cost, 1e-9, 1e-9)
+    K = np.zeros((RK45_STAGES + 1, 2 * NQ))
+    plant_stage(1, K, np.zeros(2 * NQ), np.zeros(2 * NQ), 1e-3, np.zeros(NQ), 1e-9, 1e-9)

@@ -21,12 +21,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import RK45
-from scipy.integrate._ivp.common import norm
-from scipy.integrate._ivp.rk import RkDenseOutput, rk_step
+from scipy.integrate._ivp.rk import RkDenseOutput
 
 from . import constraints as C
 from .errors import InputError
 from .events import EventCache, advance, locate
+from .integrator import RK45_STAGES, plant_stage
 from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state
 from .modes import SimMode
 from .records import IMPACT, StepRecord, build_record
@@ -57,7 +57,10 @@ class Plant:
         self.events = EventCache(model)
         self.configure(settings)
         self.rhs_evals = 0
-        self._K = np.empty((RK45.n_stages + 1, 2 * NQ))
+        self._K = np.empty((RK45_STAGES + 1, 2 * NQ))
+        self._ys = np.empty(2 * NQ)                 # the stage's state
+        self._q, self._dq = self._ys[:NQ], self._ys[NQ:]
+        self._ddq0 = np.zeros(NQ)
         self._g_cache = None
         self.time = 0.0                 # simulation time, monotonic across resets [s]
         self.step = 0
@@ -145,10 +148,10 @@ class Plant:
         right-hand side at (t0, x) if the caller has it, ``rhs`` the right-hand side under u.
 
         The interval is one step of scipy's RK45 (Dormand-Prince 5(4)) when that step meets
-        the tolerance, which it does at 1 kHz: the step is taken with scipy's own stage
-        function and tableau, without building a solver object (whose set-up costs more
-        than the step), and gives the solver's numbers bit for bit. Otherwise scipy's
-        adaptive RK45 integrates the interval.
+        the tolerance, which it does at 1 kHz: the step is taken with scipy's tableau and
+        error norm in compiled stages (``integrator.plant_stage``, Pinocchio's ABA between
+        them), without building a solver object (whose set-up costs more than the step).
+        Otherwise scipy's adaptive RK45 integrates the interval.
         """
         events = self.events(self.settings)
         # A state already past an event (e.g. a fall at the previous tick) is not re-detected.
@@ -157,11 +160,16 @@ class Plant:
         rhs = self._rhs(u) if rhs is None else rhs
         h = t1 - t0                     # as RK45(first_step=t1 - t0) steps from t0 to t1
         f0 = rhs(t0, x) if f0 is None else f0
-        K = self._K
-        y1, _ = rk_step(rhs, t0, x, f0, h, RK45.A, RK45.B, RK45.C, K)
+        K, ys, q, dq = self._K, self._ys, self._q, self._dq
         st = self.settings
-        scale = st.atol + np.maximum(np.abs(x), np.abs(y1)) * st.rtol
-        error = norm(np.dot(K.T, RK45.E) * h / scale)
+        K[0] = f0
+        plant_stage(0, K, ys, x, h, self._ddq0, st.rtol, st.atol)
+        ss, data, tau = self.model.ss, self.model.ss_data, np.concatenate(([0.0, 0.0], u))
+        for s in range(1, RK45_STAGES + 1):
+            error = plant_stage(s, K, ys, x, h, pin.aba(ss, data, q, dq, tau), st.rtol,
+                                st.atol)
+        self.rhs_evals += RK45_STAGES
+        y1 = ys.copy()
         if not (error < 1 and t0 + h == t1):
             solver = RK45(rhs, t0, x, t1, rtol=st.rtol, atol=st.atol, first_step=t1 - t0)
             hit = advance(solver, events, g_prev, None)
