@@ -183,9 +183,18 @@ nodeutil.run_node(Stuck, "stuck_node")
 """
 
 
-def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline():
-    proc = subprocess.Popen([rosutil.PY, "-c", STUCK_NODE], env=rosutil.env_for(
-        rosutil.fresh_domain()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline_and_says_where(tmp_path):
+    """The node ends itself by SIGALRM at its deadline; a second before, it writes its
+    stacks to the file the launcher names, and the launcher's line names the function it
+    hung in (no traceback in the line, none in the node's log)."""
+    from biped_bringup.launcher import System
+    from biped_bringup.nodeutil import STACK_FILE_ENV
+    system = System(tmp_path, 0, {})
+    (tmp_path / "logs").mkdir()
+    env = rosutil.env_for(rosutil.fresh_domain())
+    env[STACK_FILE_ENV] = str(system.stack_path("stuck_node"))
+    proc = subprocess.Popen([rosutil.PY, "-c", STUCK_NODE], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     assert proc.stdout.readline().strip() == "spinning"
     t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
@@ -195,6 +204,10 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline():
         proc.kill()
     assert proc.returncode == -signal.SIGALRM
     assert 1.5 < time.monotonic() - t0 < 10
+    assert "Traceback" not in proc.stdout.read()
+    line = system.death("stuck_node", proc.returncode)
+    assert "SIGALRM" in line and "stuck in close (<string>:" in line, line
+    assert "Traceback" not in line
 
 
 def _controller_executable() -> str:
@@ -252,6 +265,48 @@ def test_a_stop_while_a_program_still_imports_its_modules_is_clean(sig):
         assert text.strip() == line, (cmd, text)
         assert time.monotonic() - t0 < 5, cmd
 
+
+
+FAKE_EXTENSION = """
+import os, signal, time
+from biped_core.processes import not_sourced
+try:
+    try:                                    # an extension module initializing (rclpy's)...
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+    except BaseException as exc:            # ...wraps what it meets in ImportError (pybind11)
+        raise ImportError("initialization failed") from exc
+except ImportError as exc:
+    not_sourced("fake_node", exc)
+def main():
+    print("ran")
+"""
+
+
+@pytest.mark.parametrize("status,line", [(0, ""), (130, "fake: interrupted")])
+def test_a_stop_that_an_extension_turns_into_an_import_error_is_a_stop(tmp_path, status, line):
+    """Not 'cannot import None: the workspace is not sourced' (exit 1), as a recorder
+    stopped while rclpy initialized once said: the program ends as stopped."""
+    (tmp_path / "fake_ext.py").write_text(FAKE_EXTENSION)
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; "
+            f"run('fake_ext:main', {status}, {line or None!r})")
+    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == status, proc.stderr
+    assert proc.stdout == "" and proc.stderr.strip() == line
+
+
+def test_a_missing_module_still_says_the_workspace_is_not_sourced(tmp_path):
+    (tmp_path / "fake_missing.py").write_text(
+        "from biped_core.processes import not_sourced\ntry:\n    import no_such_module_here\n"
+        "except ImportError as exc:\n    not_sourced('fake_node', exc)\ndef main(): pass\n")
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; run('fake_missing:main')")
+    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("fake_node: cannot import 'no_such_module_here': the "
+                                  "workspace is not sourced.")
+    assert "Traceback" not in proc.stderr
 
 # ---- 4., 5., 6. requests and messages that used to kill or wedge a node ---------------------
 def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(tmp_path):

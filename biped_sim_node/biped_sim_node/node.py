@@ -14,8 +14,9 @@ the run's identity (``run_id``), so that traffic of another run is dropped and r
 from __future__ import annotations
 
 import secrets
-import sys
 import time
+
+from biped_core.processes import not_sourced
 
 try:
     import numpy as np
@@ -48,9 +49,7 @@ try:
     from biped_interfaces.msg import HybridState, ImpactEvent, SimStatus
     from biped_interfaces.srv import ApplyPush, ResetSimulation
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
-    sys.exit(f"biped_sim_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
-             f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
-             f"start the system with `biped-ros launch`.")
+    not_sourced("biped_sim_node", exc)
 
 GRAPH_CHECK_PERIOD = 0.5     # [s] how often the node looks for a second run on its domain
 

@@ -10,7 +10,7 @@ Fault, and the simulator ends the run with that reason.
 """
 from __future__ import annotations
 
-import sys
+from biped_core.processes import not_sourced
 
 try:
     import numpy as np
@@ -24,9 +24,7 @@ try:
     from biped_core.params import load_params
     from biped_interfaces.msg import Fault, TorqueCommand
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
-    sys.exit(f"controller_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
-             f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
-             f"start the system with `biped-ros launch`.")
+    not_sourced("controller_node", exc)
 
 
 class ControllerNode(Node):

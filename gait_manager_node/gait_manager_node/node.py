@@ -9,7 +9,7 @@ are dropped with a warning, and a plan that cannot be made is published as a Fau
 """
 from __future__ import annotations
 
-import sys
+from biped_core.processes import not_sourced
 
 try:
     from rcl_interfaces.msg import ParameterDescriptor
@@ -26,9 +26,7 @@ try:
     from biped_interfaces.msg import Fault, GaitStatus, StepCommand
     from biped_interfaces.srv import ListGaits, SetGainPolicy, TransitionToGait
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
-    sys.exit(f"gait_manager_node: cannot import {exc.name!r}: the workspace is not sourced. Run "
-             f"`. tools/env.sh` from the repository (or source ros_ws/install/setup.bash), or "
-             f"start the system with `biped-ros launch`.")
+    not_sourced("gait_manager_node", exc)
 
 
 class GaitManagerNode(Node):

@@ -19,10 +19,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from biped_core.processes import say
-
-NOT_SOURCED = ("biped-ros: cannot import {name!r}: the workspace is not sourced. Run "
-               "`. tools/env.sh` from the repository (it is what `make demo` does).")
+from biped_core.processes import not_sourced, say
 
 
 def _imports():
@@ -31,7 +28,8 @@ def _imports():
 
         import biped_interfaces  # noqa: F401
     except ImportError as exc:
-        sys.exit(NOT_SOURCED.format(name=exc.name))
+        not_sourced("biped-ros", exc, "Run `. tools/env.sh` from the repository (it is what "
+                                      "`make demo` does).")
 
 
 def _say(text: str, err: bool = False) -> None:

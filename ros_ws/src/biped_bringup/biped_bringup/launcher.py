@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -30,7 +31,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from biped_bringup import topics as T
-from biped_bringup.nodeutil import STOP_DEADLINE, check_stop
+from biped_bringup.nodeutil import STACK_FILE_ENV, STOP_DEADLINE, check_stop
 from biped_bringup.scenario import Scenario
 from biped_core.errors import BipedError
 from biped_core.processes import await_handlers, die_with_parent
@@ -98,6 +99,7 @@ class System:
     overrides: dict[str, dict] = field(default_factory=dict)
     record: bool = True
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
 
     @property
     def log_path(self) -> Path:
@@ -115,6 +117,7 @@ class System:
                 params["output"] = str(self.log_path.resolve())
             cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
                    *_param_args(params)]
+            env[STACK_FILE_ENV] = str(self.stack_path(name))
             with open(self.out_dir / "logs" / f"{name}.log", "wb") as log:
                 # A session of its own: Ctrl-C in the terminal reaches the launcher only,
                 # which then stops the children in order (the recorder last, so it sees
@@ -133,10 +136,32 @@ class System:
         how = f"exited with status {code}" if code >= 0 else \
             f"was killed by {signal.Signals(-code).name}"
         if code == -signal.SIGALRM:
-            how += f" (its shutdown did not end within {STOP_DEADLINE} s)"
+            how += f" (its shutdown did not end within {STOP_DEADLINE} s{self.stuck_in(name)})"
+        elif name in self.killed:
+            how += (f" (the launcher's: it had not stopped {self.killed[name]:.0f} s after "
+                    f"SIGINT{self.stuck_in(name)})")
         tail = self.log_tail(name)
         return f"{name} {how}{when} (log: {self.out_dir / 'logs' / (name + '.log')})" + \
             (f":\n{tail}" if tail.strip() else "")
+
+    def stack_path(self, name: str) -> Path:
+        return self.out_dir / "logs" / f"{name}.stack"
+
+    def stuck_in(self, name: str) -> str:
+        """', stuck in FUNCTION (FILE:LINE), stacks in PATH' from the stacks a node wrote
+        before its deadline (nodeutil), or '' if it wrote none."""
+        path = self.stack_path(name)
+        try:
+            text = path.read_text(errors="replace")
+        except OSError:
+            return ""
+        lines = text.splitlines()
+        start = next((i for i, ln in enumerate(lines) if ln.startswith("Current thread")), 0)
+        for ln in lines[start:]:
+            m = re.match(r'\s*File "(.+)", line (\d+) in (\S+)', ln)
+            if m:
+                return f", stuck in {m.group(3)} ({m.group(1)}:{m.group(2)}), stacks in {path}"
+        return f", stacks in {path}" if text.strip() else ""
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         try:
@@ -145,24 +170,28 @@ class System:
             return ""
         return "\n".join(text.splitlines()[-lines:])
 
-    def stop(self, timeout: float = 15.0) -> dict[str, int]:
-        """SIGINT to the nodes, then to the recorder; SIGKILL whatever does not exit.
-        Returns the exit status of each child that did not stop cleanly (0)."""
+    def stop(self, timeout: float = STOP_DEADLINE + 5.0) -> dict[str, int]:
+        """SIGINT to each child in turn, the simulator first and the recorder last (so that
+        it sees everything), each once the one before has exited: a node's DDS teardown
+        then never races its peers' (those races hang a teardown now and then). SIGKILL
+        whatever does not exit within ``timeout`` (longer than a node's own deadline, so
+        that a node stuck in its shutdown normally ends itself, by SIGALRM). Returns the
+        exit status of each child that did not stop cleanly (0)."""
         order = [n for n in self.procs if n != T.RECORDER_NODE] + \
             [n for n in self.procs if n == T.RECORDER_NODE]
-        for group in (order[:-1] if self.record else order, order[-1:] if self.record else []):
-            await_handlers([self.procs[n].pid for n in group if self.procs[n].poll() is None])
-            for n in group:
-                if self.procs[n].poll() is None:
-                    self.procs[n].send_signal(signal.SIGINT)
-            deadline = time.monotonic() + timeout
-            for n in group:
-                p = self.procs[n]
-                try:
-                    p.wait(max(0.1, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+        for n in order:
+            p = self.procs[n]
+            if p.poll() is not None:
+                continue
+            await_handlers([p.pid])
+            p.send_signal(signal.SIGINT)
+            start = time.monotonic()
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.killed[n] = time.monotonic() - start
+                p.kill()
+                p.wait()
         return {n: p.returncode for n, p in self.procs.items() if p.returncode != 0}
 
     def __enter__(self) -> "System":

@@ -8,10 +8,13 @@ middle of a call into C++.) A configuration error exits 2 with one line; an unex
 exception exits 1 with one line naming it (the launcher reports the node and its status).
 Whatever the shutdown then hangs in (a DDS teardown whose peers vanished at the same time),
 the kernel ends the process ``STOP_DEADLINE`` after the stop began (SIGALRM), so that no
-node outlives its run.
+node outlives its run. Two seconds before that, the stacks of the process are written to the
+file ``BIPED_STACK_FILE`` names (the launcher names one per child, next to its log), so
+that a stop that hung says where.
 """
 from __future__ import annotations
 
+import faulthandler
 import functools
 import os
 import signal
@@ -35,13 +38,31 @@ STOP_DEADLINE = 20      # [s] a node still alive this long after a stop request 
                         # by the kernel (SIGALRM): a DDS teardown that hangs cannot keep it
 
 
+STACK_FILE_ENV = "BIPED_STACK_FILE"     # where a stuck stop's stacks go (not the log)
+
 _STOP = threading.Event()
 _deadline: int | None = None
+_stack_file = None
 
 
 def _arm_deadline() -> None:
     if _deadline is not None:
+        _dump_stacks_later(max(1, _deadline - 2))
         signal.alarm(_deadline)     # SIGALRM at its default action: no Python needed to end
+
+
+def _dump_stacks_later(seconds: int) -> None:
+    """faulthandler writes every thread's stack to ``$BIPED_STACK_FILE`` in ``seconds``,
+    unless the process has ended by then (from C, so a hang in C++ does not stop it)."""
+    global _stack_file
+    path = os.environ.get(STACK_FILE_ENV)
+    if not path or _stack_file is not None:
+        return
+    try:
+        _stack_file = open(path, "w")
+    except OSError:
+        return
+    faulthandler.dump_traceback_later(seconds, exit=False, file=_stack_file)
 
 
 def _request_stop(_signum, _frame) -> None:

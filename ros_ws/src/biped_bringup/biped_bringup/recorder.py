@@ -13,6 +13,8 @@ import struct
 import sys
 from pathlib import Path
 
+from biped_core.processes import not_sourced
+
 try:
     import rclpy
     import yaml
@@ -32,8 +34,7 @@ try:
     from biped_bringup.nodeutil import run_node
     from biped_core.errors import BipedError
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
-    sys.exit(f"biped_recorder: cannot import {exc.name!r}: the workspace is not sourced. Run "
-             f"`. tools/env.sh` from the repository, or start it with `biped-ros launch`.")
+    not_sourced("biped_recorder", exc)
 
 SEPARATOR = "=" * 80
 DRAIN_HZ = 20

@@ -111,12 +111,16 @@ def bench_simulate(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
 
 
 def bench_transition(params, lib: GaitLibrary) -> dict:
-    """transition_design_s: the xi optimization gait2 -> gait1 from scratch."""
+    """transition_design_s: the xi optimization gait2 -> gait1 from scratch (within the
+    torque envelope), with its verdict: a timing of a design that fails says so."""
     from .transition import design_xi
     t0 = time.perf_counter()
     res = design_xi(params, lib.gait("gait2"), lib.gait("gait1"))
     return {"transition_design_s": time.perf_counter() - t0,
-            "transition_design_evaluations": res.evaluations}
+            "transition_design_evaluations": res.evaluations,
+            "transition_design_feasible": res.feasible,
+            "transition_design_peak_torque": res.peak_torque,
+            "transition_design_torque_bound": res.torque_bound}
 
 
 def bench_gait_design(params, lib: GaitLibrary) -> dict:

@@ -46,7 +46,12 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS}
     module, _, function = target.partition(":")
     try:
-        main = getattr(importlib.import_module(module), function)
+        try:
+            main = getattr(importlib.import_module(module), function)
+        except ImportError as exc:
+            if _stopped(exc):
+                raise _StoppedWhileStarting from None
+            raise
         for sig, handler in previous.items():
             signal.signal(sig, signal.default_int_handler if interrupt else handler)
     except _StoppedWhileStarting:
@@ -56,6 +61,32 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
             say(stopped_line)
         sys.exit(stopped_status)
     return main()
+
+
+def _stopped(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was caused by, a stop during the import: pybind11 turns an
+    exception raised while an extension module initializes (rclpy's) into ImportError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, _StoppedWhileStarting):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+NOT_SOURCED_HINT = ("Run `. tools/env.sh` from the repository (or source "
+                    "ros_ws/install/setup.bash), or start the system with `biped-ros launch`.")
+
+
+def not_sourced(program: str, exc: ImportError, hint: str = NOT_SOURCED_HINT):
+    """What a program does when its imports fail: one line saying that the workspace is not
+    sourced, exit 2. An ImportError a stop signal caused is that stop (``run`` ends the
+    program as stopped), not a set-up error."""
+    if _stopped(exc):
+        raise _StoppedWhileStarting from None
+    say(f"{program}: cannot import {exc.name!r}: the workspace is not sourced. {hint}")
+    sys.exit(2)
 
 
 def say(line: str, err: bool = True) -> None:
