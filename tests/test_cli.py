@@ -153,3 +153,15 @@ def test_a_computation_that_does_not_reach_its_goal_is_status_1_not_bad_input(mo
                                                "for L = 0.12 m (Iteration limit reached)")
     monkeypatch.undo()
     assert cli.main(["simulate", "--gait", "nope"]) == 2         # bad input stays 2
+
+
+def test_bench_refuses_an_unknown_group_and_fails_on_a_broken_one(params, library):
+    bad = biped("bench", "--only", "step", "nosuch", check=False)
+    assert bad.returncode == 2 and "no benchmark group 'nosuch'" in bad.stderr
+    assert bad.stdout == "" and "Traceback" not in bad.stderr
+    from biped_core import bench
+    from biped_core.errors import ComputationError
+    out = bench.run(params, library, ["broken"], extra={"broken": lambda: 1 / 0})
+    assert out["broken_error"].startswith("ZeroDivisionError")
+    with pytest.raises(ComputationError, match="broken: ZeroDivisionError"):
+        bench.check(out)

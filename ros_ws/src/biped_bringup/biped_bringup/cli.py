@@ -388,6 +388,7 @@ def cmd_bench(args) -> int:
     extra = {"ros": ros_bench}
     result = bench.run(load_params(args.params), load_library(args.library), args.only, extra)
     print(json.dumps(jsonable(result), indent=2))
+    bench.check(result)
     return 0
 
 
@@ -436,10 +437,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from biped_core.errors import BipedError
+    from biped_core.errors import BipedError, ComputationError
     try:
         _imports()
         return args.func(args)
+    except ComputationError as exc:     # a computation that did not reach its goal
+        _say(f"biped-ros: failed: {exc}", err=True)
+        return 1
     except BipedError as exc:
         _say(f"biped-ros: error: {exc}", err=True)
         return 2

@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .control import event_output
+from .errors import ComputationError, InputError
 from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NQ, NU
@@ -183,6 +184,10 @@ def run(params, lib: GaitLibrary, only: list[str] | None = None,
         "gait_add": lambda: bench_gait_add(params, lib),
     }
     groups.update(extra or {})
+    unknown = sorted(set(only or []) - set(groups))
+    if unknown:
+        raise InputError(f"no benchmark group {', '.join(map(repr, unknown))}; the groups are "
+                         f"{', '.join(groups)}")
     out = {"machine": machine()}
     for name, fn in groups.items():
         if only and name not in only:
@@ -194,3 +199,11 @@ def run(params, lib: GaitLibrary, only: list[str] | None = None,
             out[f"{name}_error"] = f"{type(exc).__name__}: {exc}"
         out.setdefault("group_seconds", {})[name] = time.perf_counter() - t0
     return out
+
+
+def check(result: dict) -> None:
+    """ComputationError naming the groups that broke (after their JSON is printed): a
+    benchmark run with a broken group does not end with status 0."""
+    broken = {k[:-len("_error")]: v for k, v in result.items() if k.endswith("_error")}
+    if broken:
+        raise ComputationError("benchmark " + "; ".join(f"{k}: {v}" for k, v in broken.items()))

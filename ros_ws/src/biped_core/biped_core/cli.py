@@ -269,7 +269,9 @@ def cmd_demo(args) -> None:
 def cmd_bench(args) -> None:
     from . import bench
     params, lib = _load(args)
-    print(json.dumps(plain(bench.run(params, lib, args.only)), indent=2))
+    result = bench.run(params, lib, args.only)
+    print(json.dumps(plain(result), indent=2))
+    bench.check(result)
 
 
 def cmd_transition_design(args) -> None:
