@@ -35,6 +35,9 @@ def test_demo_transitions_at_step5_and_converges_to_gait1(demo_runs, params, lib
     out = demo_runs[0]
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "STEP_LIMIT" and run["steps"] == 20
+    assert sorted(p.name for p in (out / "logs").iterdir()) == [   # no stacks: stops in time
+        "biped_recorder.log", "biped_sim_node.log", "controller_node.log",
+        "gait_manager_node.log"]
     call = run["calls"][0]
     assert call["after_step"] == 5 and call["response"]["accepted"]
     rows = step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))

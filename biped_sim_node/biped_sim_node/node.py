@@ -31,6 +31,7 @@ try:
     from biped_bringup.nodeutil import lockstep_node, run_node
     from biped_core.constraints import PhysicalLimits
     from biped_core.errors import BipedError
+    from biped_core.integrator import compile_kernels
     from biped_core.library import load_library
     from biped_core.model import (
         NQ,
@@ -92,6 +93,7 @@ class SimNode(Node):
         self.library = load_library(library_file or None)
         self.rate = rate or self.params.control.control_rate
         self.plant = Plant.from_params(self.params, self.settings_for(self.gait))
+        compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.references = self.library.references(SimMode.SAMPLED, self.rate)
 
         self.pub_state = T.publisher(self, T.STATE, lean=True)

@@ -65,6 +65,20 @@ def _dump_stacks_later(seconds: int) -> None:
     faulthandler.dump_traceback_later(seconds, exit=False, file=_stack_file)
 
 
+def _discard_stacks() -> None:
+    """A stop that ended in time: no stacks are written, and no empty file is left."""
+    global _stack_file
+    if _stack_file is None:
+        return
+    faulthandler.cancel_dump_traceback_later()
+    _stack_file.close()
+    try:
+        os.unlink(_stack_file.name)
+    except OSError:
+        pass
+    _stack_file = None
+
+
 def _request_stop(_signum, _frame) -> None:
     if not _STOP.is_set():
         _arm_deadline()
@@ -228,4 +242,5 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
                 hot.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
+        _discard_stacks()
     sys.exit(code)
