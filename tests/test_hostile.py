@@ -486,3 +486,39 @@ def test_ros_command_inputs_are_checked(demo_log, tmp_path):
     one_clean_line(proc, 2, "ROS_DOMAIN_ID")
     assert list(tmp_path.iterdir()) == []
     assert shutil.which("biped-ros")
+
+
+def test_a_log_missing_messages_the_run_sent_is_not_complete(tmp_path):
+    """The recorder counts the gaps in the sequence numbers of the one-publisher topics
+    (state, torque) and writes the count into the log; the log then reads as damaged, and
+    the launcher's check says what is missing."""
+    from types import SimpleNamespace
+
+    from mcap.writer import Writer
+
+    from biped_bringup import topics as T
+    from biped_bringup.cli import log_damage
+    from biped_bringup.recorder import RecorderNode
+    from biped_core.mcaplog import LOST_METADATA
+    said = []
+    rec = SimpleNamespace(lost={}, _last_seq={}, get_logger=lambda: SimpleNamespace(
+        error=said.append))
+    for seq in (5, 6, 7, 11, 12, 16):               # counted from the first one received
+        RecorderNode._count_lost(rec, T.STATE, {"publication_sequence_number": seq})
+    RecorderNode._count_lost(rec, T.TORQUE, {"publication_sequence_number": None})
+    assert rec.lost == {T.STATE.name: 6} and len(said) == 1       # 8..10 and 13..15, said once
+    good, bad = tmp_path / "good.mcap", tmp_path / "bad.mcap"
+    for path, lost in ((good, {}), (bad, rec.lost)):
+        with open(path, "wb") as f:
+            w = Writer(f)
+            w.start(profile="ros2")
+            sid = w.register_schema("std_msgs/msg/Empty", "ros2msg", b"")
+            cid = w.register_channel(T.STATE.name, "cdr", sid)
+            w.add_message(cid, log_time=1, publish_time=1, data=b"\x00\x01\x00\x00")
+            w.add_metadata(LOST_METADATA, {"lost": json.dumps(lost)})
+            w.finish()
+    assert read_log(good, decode=False).complete and log_damage(good) is None
+    log = read_log(bad, decode=False)
+    assert not log.complete
+    assert "never received 6 on /biped/state" in log.damage
+    assert "never received 6 on /biped/state" in log_damage(bad)

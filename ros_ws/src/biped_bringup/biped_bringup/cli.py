@@ -162,6 +162,8 @@ def cmd_launch(args) -> int:
         failure = failure or f"the recorder wrote no log {system.log_path}"
     if args.report and system.record and system.log_path.is_file():
         failure = report(system.log_path, out, failure, args.params)
+    elif system.record and system.log_path.is_file() and failure is None:
+        failure = log_damage(system.log_path)
     if failure is not None:
         _say(f"biped-ros: the run failed: {failure}", err=True)
         return 1
@@ -209,6 +211,18 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
         st = client.run_status(r.run_id)
         if st is not None and st.ended:
             return f"{STATUS_NAMES.get(st.status, st.status)}: {st.reason}"
+
+
+def log_damage(log_path: Path) -> str | None:
+    """Why the run's log is not complete (cut short, damaged, or missing messages the run
+    sent), or None."""
+    from biped_core.errors import BipedError
+    from biped_core.mcaplog import read_log
+    try:
+        log = read_log(log_path, decode=False)
+    except BipedError as exc:
+        return str(exc)
+    return None if log.complete else f"the log {log_path} is damaged: {log.damage}"
 
 
 def report(log_path: Path, out: Path, failure: str | None,

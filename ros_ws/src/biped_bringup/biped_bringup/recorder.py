@@ -8,6 +8,7 @@ a kill is readable up to its last chunk; Ctrl-C and SIGTERM finish the file prop
 """
 from __future__ import annotations
 
+import json
 import os
 import struct
 import sys
@@ -33,6 +34,7 @@ try:
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import run_node
     from biped_core.errors import BipedError
+    from biped_core.mcaplog import LOST_METADATA
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     not_sourced("biped_recorder", exc)
 
@@ -153,6 +155,8 @@ class RecorderNode(Node):
         self.sequence: dict[str, int] = {}
         self.count = 0
         self.dropped: dict[str, int] = {}
+        self.lost: dict[str, int] = {}          # sequenced topics: messages never received
+        self._last_seq: dict[str, int] = {}
         self.closed = False
         # The readers live on a second node that no executor spins: a timer drains them
         # DRAIN_HZ times a second. At 1 kHz lockstep, waking the executor for every message
@@ -213,7 +217,28 @@ class RecorderNode(Node):
                     got = sub.handle.take_message(sub.msg_type, True)
                 if got is None:
                     break
+                if topic.sequenced:
+                    self._count_lost(topic, got[1])
                 self._write(topic, got[0])
+
+    def _count_lost(self, topic: T.Topic, info) -> None:
+        """Messages of a one-publisher topic that never arrived: the gaps in the publisher's
+        sequence numbers after the first message received, counted and said once. (What a
+        volatile topic sent before the recorder matched is not delivered by design.)"""
+        seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        if not seq or seq < 0 or seq >= 2 ** 63:      # an rmw without sequence numbers
+            return
+        last = self._last_seq.get(topic.name)
+        if last is None:
+            last = seq - 1
+        if seq > last + 1:
+            n = self.lost.get(topic.name, 0)
+            self.lost[topic.name] = n + seq - last - 1
+            if n == 0:
+                self.get_logger().error(
+                    f"lost {seq - last - 1} message(s) on {topic.name} (the publisher's "
+                    f"history overflowed while the recorder lagged); the log will say so")
+        self._last_seq[topic.name] = max(last, seq)
 
     def flush(self) -> None:
         if not self.closed:
@@ -229,6 +254,8 @@ class RecorderNode(Node):
             print(f"biped_recorder: could not drain the last messages: {exc}", file=sys.stderr)
         self.closed = True
         self.readers.destroy_node()
+        # What the file lacks although the run sent it: a reader marks such a log damaged.
+        self.writer.add_metadata(LOST_METADATA, {"lost": json.dumps(self.lost)})
         self.writer.finish()
         self.stream.flush()
         os.fsync(self.stream.fileno())
@@ -236,6 +263,7 @@ class RecorderNode(Node):
         # The ROS context may already be shut down (SIGTERM): report on stderr.
         left_out = "".join(f"; left out {n} on {t} (invalid stamps)"
                            for t, n in self.dropped.items())
+        left_out += "".join(f"; LOST {n} on {t} (never received)" for t, n in self.lost.items())
         print(f"biped_recorder: wrote {self.count} messages to {self.path}{left_out}",
               file=sys.stderr)
 

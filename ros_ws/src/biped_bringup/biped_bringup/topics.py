@@ -24,7 +24,9 @@ QOS_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
 # The lockstep pair. Transient-local: DDS can match a writer with a reader some time after
 # the ROS graph lists the reader, and a volatile writer never sends what it wrote before the
 # match; a first tick lost that way stalls the lockstep (and leaves it out of the log).
-QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+# Depth 2000: two seconds of 1 kHz ticks that a lagging recorder can still receive (a
+# reliable writer drops from its history what is older, acknowledged or not).
+QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -38,7 +40,7 @@ QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,      # 1 s at 100 Hz
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
@@ -49,6 +51,9 @@ class Topic:
     type_name: str          # "pkg/msg/Type"
     qos: QoSProfile
     stamp_in_sequence: bool = False     # the stamp is that of the first element (an array)
+    # One publisher per system: a gap in its DDS sequence numbers is a message the recorder
+    # never received (a writer's history overflowed while the recorder lagged).
+    sequenced: bool = False
 
     @property
     def msg_class(self):
@@ -58,10 +63,12 @@ class Topic:
 
 
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", QOS_CLOCK)
-JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", QOS_SENSOR)
-STATE = Topic("/biped/state", "biped_interfaces/msg/HybridState", QOS_LOCKSTEP)
+JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", QOS_SENSOR,
+                     sequenced=True)
+STATE = Topic("/biped/state", "biped_interfaces/msg/HybridState", QOS_LOCKSTEP,
+              sequenced=True)
 TORQUE = Topic("/biped/torque_command", "biped_interfaces/msg/TorqueCommand",
-               QOS_LOCKSTEP)
+               QOS_LOCKSTEP, sequenced=True)
 IMPACT = Topic("/biped/impact", "biped_interfaces/msg/ImpactEvent", QOS_LATCHED)
 STEP_COMMAND = Topic("/biped/step_command", "biped_interfaces/msg/StepCommand", QOS_LATCHED)
 GAIT_STATUS = Topic("/biped/gait_status", "biped_interfaces/msg/GaitStatus", QOS_LATCHED)

@@ -4,11 +4,14 @@ A log written by the recorder ends with a summary section and a footer. A log wh
 recorder was killed has neither and may end inside a record; a log damaged on disk may
 have a chunk whose checksum no longer matches. ``read_log`` reads the file in order,
 checks every chunk's CRC, and keeps what precedes the first damage: the result says
-whether the log is complete, and if not, what was lost and where (``damage``). A file that
-holds nothing readable raises BipedError with one line saying why.
+whether the log is complete, and if not, what was lost and where (``damage``). A log whose
+recorder never received some messages of the run (its metadata record ``biped_recorder``
+counts them) is not complete either. A file that holds nothing readable raises BipedError
+with one line saying why.
 """
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,9 +73,20 @@ def _summary_damage(f, footer, size: int) -> str:
         "its summary section (the index other readers seek with) fails its CRC"
 
 
+# The recorder's metadata record: {"lost": JSON {topic: count}}, the messages of its
+# one-publisher topics that never reached it. A log that lacks some is not complete.
+LOST_METADATA = "biped_recorder"
+
+
+def _lost_damage(lost: dict) -> str:
+    parts = [f"{int(n)} on {t}" for t, n in sorted(lost.items()) if int(n) > 0]
+    return ("the recorder never received " + ", ".join(parts) +
+            " (the publishers' history overflowed while it lagged)") if parts else ""
+
+
 def read_log(path: str | Path, decode: bool = True) -> Log:
     """All readable messages of a log in log-time order, decoded with their schemas."""
-    from mcap.records import Channel, DataEnd, Footer, Header, Message, Schema
+    from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -95,6 +109,7 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
     decoders: dict[int, object] = {}
     out: list[LogMessage] = []
     damage = ""
+    lost: dict = {}
     undecodable = 0
     profile = ""
     footer = in_summary = False
@@ -111,6 +126,11 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
                     continue
                 elif isinstance(rec, Header):
                     profile = rec.profile
+                elif isinstance(rec, Metadata) and rec.name == LOST_METADATA:
+                    try:
+                        lost = json.loads(rec.metadata.get("lost", "{}"))
+                    except ValueError:
+                        lost = {"(unreadable count)": 1}
                 elif isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
@@ -139,6 +159,8 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
             damage = f"ends after {size} bytes without its summary and footer (cut short)"
     if undecodable:
         damage = (damage + "; " if damage else "") + f"{undecodable} message(s) not decodable"
+    if _lost_damage(lost):
+        damage = (damage + "; " if damage else "") + _lost_damage(lost)
     if not out and not channels:
         raise BipedError(f"{p} is not a readable MCAP log: {damage or 'no records'}")
     out.sort(key=lambda m: m.log_time)      # stable: keeps arrival order at equal times
