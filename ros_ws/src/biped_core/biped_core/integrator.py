@@ -125,7 +125,7 @@ class ClosedLoopDOP853(DOP853):
         self._fresh = False
 
         def python_fun(t, y):
-            self._fresh = False         # Pinocchio's buffers move away from self.y
+            self._fresh = False         # D, H may be Pinocchio's buffers: now elsewhere
             return fun(t, y)
         super().__init__(python_fun, 0.0, y0, t_bound, rtol=rtol, atol=atol)
         self._ys = np.empty(self.n)
