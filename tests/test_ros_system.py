@@ -239,7 +239,9 @@ def test_recorder_file_survives_sigterm_and_kill(tmp_path, sig):
     with rosutil.running_system(tmp_path, {"biped_sim_node": {"autostart": False},
                                            "biped_recorder": {"chunk_kb": 16}}) as (system, c):
         assert c.call("reset", ResetSimulation.Request(gait="gait1"), 30).success
-        assert rosutil.spin_until(c, lambda: len(c.impacts) >= 4, 60)
+        # Five seen, so that impact 3 (a step earlier) has surely reached the recorder too:
+        # the client's receipt of the latest one says nothing of the recorder's.
+        assert rosutil.spin_until(c, lambda: len(c.impacts) >= 5, 60)
         rec = system.procs["biped_recorder"]
         rec.send_signal(sig)
         rec.wait(20)
