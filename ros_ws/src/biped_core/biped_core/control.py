@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from .bezier import Bezier, Bump, bezier_between, bump_values, shaping_bump, transition_bump
-from .model import NQ, NU, BipedModel
+from .model import NQ, NU, BipedModel, joint_torque
 from .modes import StepMode
 from .params import ControlParams
 
@@ -142,7 +142,7 @@ class Controller:
     def closed_loop(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, ddq) of the closed loop at state x; u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
         ddq, D, H = self._solve(output, x)
-        return D[2:] @ ddq + H[2:], ddq
+        return joint_torque(D, H, ddq), ddq
 
     def torque(self, output: Output, x: np.ndarray) -> np.ndarray:
         """u of eq. (11) (or eq. (22) for a transition output) at state x."""

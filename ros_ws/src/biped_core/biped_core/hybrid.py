@@ -22,7 +22,7 @@ import numpy as np
 from .control import Controller, Output
 from .events import EventCache, advance
 from .integrator import ClosedLoopDOP853
-from .model import NQ, NX, BipedModel, as_state
+from .model import NQ, NX, BipedModel, as_state, joint_torque
 from .modes import SimMode
 from .plant import Plant
 from .records import StepRecord, build_record
@@ -64,7 +64,7 @@ class Simulator:
             return None
         D, H, dy = terms
         ddq = dy[NQ:NX]
-        return D[2:] @ ddq + H[2:], ddq
+        return joint_torque(D, H, ddq), ddq
 
     def closed_loop_cost_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
         """The closed loop with one more state, the running cost int ||u||^2 dt of eq. (10),

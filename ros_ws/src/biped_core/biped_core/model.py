@@ -39,6 +39,16 @@ JOINT_NAMES = ("q1_stance_pitch", "q2_stance_roll", "q3_stance_knee", "q4_stance
                "q5_stance_hip_roll", "q6_swing_hip_roll", "q7_swing_hip_pitch", "q8_swing_knee")
 
 
+def actuation(u: np.ndarray) -> np.ndarray:
+    """B u of eq. (1): no torque on the two unactuated coordinates, u on the six others."""
+    return np.concatenate(([0.0, 0.0], u))
+
+
+def joint_torque(D: np.ndarray, H: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """The u that gives ddq: u = (D ddq + H)[2:], eq. (1) with B = [0; I]."""
+    return D[2:] @ ddq + H[2:]
+
+
 def theta(q: np.ndarray) -> float:
     """Phase variable theta = -q1 - q3/2 (section 2.2)."""
     return float(-q[0] - 0.5 * q[2])
@@ -206,7 +216,7 @@ class BipedModel:
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ddq = D^-1 (B u - H), eq. (2)."""
-        return pin.aba(self.ss, self.ss_data, q, dq, B @ u).copy()
+        return pin.aba(self.ss, self.ss_data, q, dq, actuation(u)).copy()
 
     # ---- kinematics --------------------------------------------------------------------
     def points(self, q: np.ndarray) -> dict[str, np.ndarray]:

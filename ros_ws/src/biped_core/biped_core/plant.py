@@ -27,7 +27,7 @@ from . import constraints as C
 from .errors import InputError
 from .events import EventCache, advance, locate
 from .integrator import RK45_STAGES, plant_stage
-from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, as_state
+from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, actuation, as_state
 from .modes import SimMode
 from .records import IMPACT, StepRecord, build_record
 from .settings import StepSettings
@@ -127,7 +127,7 @@ class Plant:
     # ---- one interval ----------------------------------------------------------------------
     def _rhs(self, u: np.ndarray):
         ss, data = self.model.ss, self.model.ss_data
-        tau = np.concatenate(([0.0, 0.0], u))           # B u, constant over the interval
+        tau = actuation(u)                              # constant over the interval
 
         def rhs(_t: float, x: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
@@ -164,7 +164,7 @@ class Plant:
         st = self.settings
         K[0] = f0
         plant_stage(0, K, ys, x, h, self._ddq0, st.rtol, st.atol)
-        ss, data, tau = self.model.ss, self.model.ss_data, np.concatenate(([0.0, 0.0], u))
+        ss, data, tau = self.model.ss, self.model.ss_data, actuation(u)
         for s in range(1, RK45_STAGES + 1):
             error = plant_stage(s, K, ys, x, h, pin.aba(ss, data, q, dq, tau), st.rtol,
                                 st.atol)
