@@ -80,6 +80,28 @@ def test_footprints_walk_forward_a_step_at_a_time_on_alternate_sides(log):
     assert np.all(side[1:] == -side[:-1])
 
 
+def test_the_footprints_an_impact_repeats_are_bounded_and_the_log_has_them_all(tmp_path):
+    """A long walk's impact markers do not grow with it (footprints_kept: the latest ones);
+    the log still holds every step's footprint."""
+    from biped_interfaces.msg import SimStatus
+    from biped_interfaces.srv import ResetSimulation
+
+    import rosutil
+    with rosutil.running_system(tmp_path, {"biped_sim_node": {
+            "autostart": False, "max_steps": 8, "footprints_kept": 3}}) as (_system, c):
+        assert c.call("reset", ResetSimulation.Request(gait="gait1"), 30).success
+        assert rosutil.spin_until(c, lambda: c.sim_status is not None and
+                                  c.sim_status.status == SimStatus.STEP_LIMIT, 60)
+    msgs = [m.msg for m in read_log(tmp_path / "run.mcap").topic(TOPIC)]
+    counts = [len(by_ns(m, "footprints")) for m in msgs if by_ns(m, "footprints")]
+    assert max(counts) == 3 and len(counts) == 9          # the reset and 8 impacts
+    assert sorted({f.id for m in msgs for f in by_ns(m, "footprints")}) == list(range(1, 10))
+    world = WorldPlacement(keep=3)
+    for _ in range(5):
+        world.impact(np.array([0.15, 0.17, 0.0]), 0.0)
+    assert [f.step for f in world.footprints] == [4, 5, 6]
+
+
 def test_at_each_impact_the_swing_foot_marker_is_where_the_model_puts_it(log, params):
     lg = read_log(log)
     msgs = [m.msg for m in lg.topic(TOPIC)]
@@ -135,3 +157,74 @@ def test_a_report_from_the_command_line_writes_the_animation(log, tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "walk.gif").stat().st_size > 10_000
+
+
+def free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
+    """--foxglove PORT: a Foxglove WebSocket client subscribes to /biped/markers and gets
+    MarkerArrays, as CDR with the log's ros2msg schema."""
+    import struct
+    import time
+
+    import websocket
+    from rclpy.serialization import deserialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    import rosutil
+    port = free_port()
+    scenario = tmp_path / "walk.yaml"
+    scenario.write_text("gait: gait1\nsteps: 40\n")
+    out = tmp_path / "run"
+    proc = rosutil.start_launcher(out, "--scenario", str(scenario), "--foxglove", str(port))
+    try:
+        deadline, ws = time.monotonic() + 60.0, None
+        while ws is None and time.monotonic() < deadline and proc.poll() is None:
+            try:
+                ws = websocket.create_connection(f"ws://127.0.0.1:{port}", timeout=5,
+                                                 subprotocols=["foxglove.sdk.v1"])
+            except OSError:
+                time.sleep(0.2)
+        assert ws is not None, (tmp_path / "run.log").read_text()
+        channel, got = None, None
+        while got is None and time.monotonic() < deadline:
+            frame = ws.recv()
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                for ch in op.get("channels", []) if op["op"] == "advertise" else []:
+                    if ch["topic"] == TOPIC:
+                        channel = ch
+                        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 7, "channelId": ch["id"]}]}))
+            elif frame[0] == 1 and struct.unpack_from("<I", frame, 1)[0] == 7:
+                got = deserialize_message(bytes(frame[13:]), MarkerArray)
+        ws.close()
+    finally:
+        proc.send_signal(2)
+        proc.wait(timeout=60)
+    assert proc.returncode in (0, 130), (tmp_path / "run.log").read_text()
+    assert channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg"
+    assert channel["schemaName"] == "visualization_msgs/msg/MarkerArray"
+    assert got is not None and {m.ns for m in got.markers} >= {"links", "masses", "feet"}
+    assert "Traceback" not in (out / "logs" / "biped_recorder.log").read_text()
+    assert not rosutil.no_leftover_processes()
+
+
+def test_the_live_view_needs_a_free_port_and_the_recorder(tmp_path):
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        taken = s.getsockname()[1]
+        for extra, fragment in (([str(taken)], "in use"), (["0"], "1..65535"),
+                                ([str(taken + 1), "--no-record"], "--no-record")):
+            r = subprocess.run(["biped-ros", "launch", "--out", str(tmp_path / "r"),
+                                "--foxglove", *extra], capture_output=True, text=True,
+                               timeout=60)
+            assert r.returncode == 2 and fragment in r.stderr, r.stderr
+            assert "Traceback" not in r.stderr and not (tmp_path / "r").exists()

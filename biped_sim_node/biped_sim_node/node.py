@@ -88,6 +88,11 @@ class SimNode(Node):
                                 "run (JSON) here when it ends ('' = none)")
         self.markers_every = max(1, param("markers_every", 25, "publish /biped/markers every "
                                           "n ticks (25: 40 Hz of simulated time at 1 kHz)"))
+        # Each impact's markers repeat the latest footprints, so that a viewer that joins late
+        # sees them; a bounded number keeps the message, and the publisher's history of
+        # them, from growing with the walk. The log holds every footprint.
+        self.footprints_kept = max(1, param("footprints_kept", 100, "footprints repeated "
+                                            "in each impact's /biped/markers (the latest)"))
 
         self.params = load_params(params_file or None)
         self.library = load_library(library_file or None)
@@ -103,7 +108,7 @@ class SimNode(Node):
         self.pub_clock = T.publisher(self, T.CLOCK, lean=True)
         self.pub_joints = T.publisher(self, T.JOINT_STATES, lean=True)
         self.pub_markers = T.publisher(self, T.MARKERS)
-        self.world = WorldPlacement()
+        self.world = WorldPlacement(keep=self.footprints_kept)
         self.label = ""                     # gait, mode, gain index: what GaitStatus says
         T.subscription(self, T.GAIT_STATUS, self.on_gait_status)
         # The 1 kHz torque answers are served by a bare node of their own (nodeutil).
@@ -220,7 +225,7 @@ class SimNode(Node):
         self.tick_count = 0
         self.gait = gait
         self.running = True
-        self.world = WorldPlacement()
+        self.world = WorldPlacement(keep=self.footprints_kept)
         self.label = gait
         stamp = T.to_stamp(self.plant.time)
         self.pub_markers.publish(M.array([M.clear(stamp), M.ground(stamp),

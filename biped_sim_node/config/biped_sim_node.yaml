@@ -13,6 +13,8 @@ biped_sim_node:
     breakpoints: [0]           # pause before publishing these impacts, until ~/resume (0: none)
     joint_state_every: 10      # publish /joint_states every n ticks
     clock_every: 10            # publish /clock every n ticks (and at every step start)
+    markers_every: 25          # publish /biped/markers every n ticks (25: 40 Hz of simulated time at 1 kHz)
+    footprints_kept: 100       # footprints repeated in each impact's /biped/markers, the latest (the log holds every one)
     stop_on_violation: false   # stop at a normal-force or friction-cone violation
     max_push_impulse: 5.0      # largest |impulse| ~/push accepts [N s]
     control_rate: 0.0          # [Hz] tick rate (0: control_rate of the parameter file)

@@ -1,6 +1,6 @@
 """``biped-ros``: launch the system, call its services, watch it, replay a log.
 
-    biped-ros launch [--scenario FILE] [--out DIR] [--domain-id N] [--report]
+    biped-ros launch [--scenario FILE] [--out DIR] [--domain-id N] [--report] [--foxglove PORT]
     biped-ros transition GAIT [--no-transition-controller] [--baseline direct|naive]
     biped-ros status
     biped-ros gaits
@@ -81,8 +81,10 @@ def cmd_launch(args) -> int:
     from biped_bringup import topics as T
     from biped_bringup.domains import check_domain, claim
     from biped_bringup.launcher import Client, System, run_scenario
+    from biped_bringup.live import HOST as LIVE_HOST
+    from biped_bringup.live import check_port
     from biped_bringup.scenario import Scenario, load_scenario
-    from biped_core.errors import BipedError
+    from biped_core.errors import BipedError, InputError
     from biped_core.library import load_library
     from biped_core.params import load_params
     from biped_core.paths import output_dir
@@ -95,6 +97,11 @@ def cmd_launch(args) -> int:
         library = load_library(args.library)
         files["library_file"] = str(Path(args.library).resolve())
         library.gait((scenario or Scenario()).gait)
+    if args.foxglove is not None:
+        if args.no_record:
+            raise InputError("--foxglove serves what the recorder records: it cannot be used "
+                             "with --no-record")
+        check_port(args.foxglove)
     requested = _requested_domain(args)
     if requested is not None:
         check_domain(requested)                         # before any folder is made
@@ -118,8 +125,12 @@ def cmd_launch(args) -> int:
                      "stats_file": str((out / "sim_stats.json").resolve()), **files},
         T.MANAGER_NODE: {"gain_policy": sc.policy, **files},
         T.CONTROLLER_NODE: {k: v for k, v in files.items() if k == "params_file"},
+        T.RECORDER_NODE: {"foxglove_port": args.foxglove or 0},
     }
     _say(f"biped-ros: ROS_DOMAIN_ID={domain}, localhost discovery; output in {out}/")
+    if args.foxglove is not None:
+        _say(f"biped-ros: live view for Foxglove's app: Open connection → Foxglove WebSocket "
+             f"→ ws://{LIVE_HOST}:{args.foxglove}")
     if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
         _say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}")
     system = System(out, domain, overrides, record=not args.no_record)
@@ -219,7 +230,7 @@ def log_damage(log_path: Path) -> str | None:
     from biped_core.errors import BipedError
     from biped_core.mcaplog import read_log
     try:
-        log = read_log(log_path, decode=False)
+        log = read_log(log_path, decode=False, topics=())    # read through, nothing kept
     except BipedError as exc:
         return str(exc)
     return None if log.complete else f"the log {log_path} is damaged: {log.damage}"
@@ -421,6 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "(default: the shipped one)")
     p.add_argument("--params", help="robot parameter file of every node (default: the "
                                     "shipped robot.yaml)")
+    p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
+                   "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     p.set_defaults(func=cmd_launch)
     p = sub.add_parser("transition", help="request a transition to GAIT")
     p.add_argument("gait")

@@ -32,6 +32,8 @@ try:
     )
 
     from biped_bringup import topics as T
+    from biped_bringup.live import HOST as LIVE_HOST
+    from biped_bringup.live import LiveView
     from biped_bringup.nodeutil import run_node
     from biped_core.errors import BipedError
     from biped_core.mcaplog import LOST_METADATA
@@ -137,6 +139,9 @@ class RecorderNode(Node):
         chunk_kb = self.declare_parameter("chunk_kb", 64, ParameterDescriptor(
             description="chunk size [KiB]: at most this much is lost if the process is killed"
         )).value
+        port = self.declare_parameter("foxglove_port", 0, ParameterDescriptor(
+            description="also serve every recorded message live to Foxglove's app on this "
+                        "port of 127.0.0.1 (0: no live view)")).value
         if not out:
             raise BipedError("parameter 'output' (the MCAP file) is required")
         self.path = Path(out)
@@ -152,6 +157,7 @@ class RecorderNode(Node):
                              enable_data_crcs=True)
         self.writer.start(profile="ros2", library="biped_bringup recorder")
         self.channels: dict[str, int] = {}
+        self.schemas: dict[str, str] = {}       # topic -> its ros2msg schema
         self.sequence: dict[str, int] = {}
         self.count = 0
         self.dropped: dict[str, int] = {}
@@ -169,6 +175,9 @@ class RecorderNode(Node):
                              reliability=topic.qos.reliability, durability=topic.qos.durability)
             self.subs.append((topic, self.readers.create_subscription(
                 topic.msg_class, topic.name, lambda _m: None, qos, raw=True)))
+        self.live = LiveView(port) if port else None
+        if self.live is not None:
+            self.get_logger().info(f"live view: ws://{LIVE_HOST}:{self.live.port}")
         self.create_timer(1.0 / DRAIN_HZ, self._drain)
         self.create_timer(0.2, self.flush)
         self.get_logger().info(f"recording {len(T.ALL_TOPICS)} topics to {self.path}")
@@ -176,8 +185,9 @@ class RecorderNode(Node):
     def _channel(self, topic: T.Topic) -> int:
         cid = self.channels.get(topic.name)
         if cid is None:
+            text = self.schemas[topic.name] = message_definition(topic.type_name)
             schema = self.writer.register_schema(name=topic.type_name, encoding="ros2msg",
-                                                 data=message_definition(topic.type_name).encode())
+                                                 data=text.encode())
             offered = [i.qos_profile for i in
                        self.readers.get_publishers_info_by_topic(topic.name)]
             cid = self.writer.register_channel(
@@ -206,6 +216,8 @@ class RecorderNode(Node):
         self.writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data,
                                 sequence=self.sequence[topic.name])
         self.count += 1
+        if self.live is not None:
+            self.live.log(topic.name, topic.type_name, self.schemas[topic.name], data, t)
 
     def _drain(self) -> None:
         """Take every message waiting on any reader, in arrival order per topic."""
@@ -254,6 +266,8 @@ class RecorderNode(Node):
             print(f"biped_recorder: could not drain the last messages: {exc}", file=sys.stderr)
         self.closed = True
         self.readers.destroy_node()
+        if self.live is not None:
+            self.live.stop()
         # What the file lacks although the run sent it: a reader marks such a log damaged.
         self.writer.add_metadata(LOST_METADATA, {"lost": json.dumps(self.lost)})
         self.writer.finish()

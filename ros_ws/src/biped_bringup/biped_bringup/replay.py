@@ -37,8 +37,8 @@ def qos_from_metadata(text: str, fallback: QoSProfile) -> QoSProfile:
 class Replayer(Node):
     def __init__(self, path: str, topics: list[str] | None = None):
         super().__init__("biped_replay")
-        self.log = read_log(path, decode=False)
-        self.messages = [m for m in self.log.messages if not topics or m.topic in topics]
+        self.log = read_log(path, decode=False, topics=topics or None)
+        self.messages = self.log.messages
         self.publishers_ = {}
         for topic, info in self.log.channels.items():
             if topics and topic not in topics:

@@ -12,7 +12,8 @@ with one line saying why.
 from __future__ import annotations
 
 import json
-from collections import defaultdict
+from collections import Counter
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,20 +32,19 @@ class LogMessage:
 @dataclass
 class Log:
     path: str
-    messages: list[LogMessage]
+    messages: list[LogMessage]        # those of the topics asked for
     channels: dict[str, dict] = field(default_factory=dict)   # topic -> {schema, metadata...}
     complete: bool = True                                      # False: cut short or damaged
     profile: str = ""
     damage: str = ""        # what was lost, when not complete
+    message_counts: dict[str, int] = field(default_factory=dict)   # every topic's, read
 
     def topic(self, name: str) -> list[LogMessage]:
         return [m for m in self.messages if m.topic == name]
 
     def counts(self) -> dict[str, int]:
-        c: dict[str, int] = defaultdict(int)
-        for m in self.messages:
-            c[m.topic] += 1
-        return dict(c)
+        """Readable messages per topic, kept or not."""
+        return dict(self.message_counts)
 
 
 def _describe(exc: BaseException) -> str:
@@ -84,8 +84,11 @@ def _lost_damage(lost: dict) -> str:
             " (the publishers' history overflowed while it lagged)") if parts else ""
 
 
-def read_log(path: str | Path, decode: bool = True) -> Log:
-    """All readable messages of a log in log-time order, decoded with their schemas."""
+def read_log(path: str | Path, decode: bool = True,
+             topics: Collection[str] | None = None) -> Log:
+    """All readable messages of a log in log-time order, decoded with their schemas; with
+    ``topics``, only those of these topics are kept (every message is still read and its
+    chunk's CRC checked, so ``topics=()`` checks a log in constant memory)."""
     from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
@@ -108,6 +111,7 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
     channels: dict[int, Channel] = {}
     decoders: dict[int, object] = {}
     out: list[LogMessage] = []
+    counts: Counter = Counter()
     damage = ""
     lost: dict = {}
     undecodable = 0
@@ -139,6 +143,9 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
                     ch = channels.get(rec.channel_id)
                     if ch is None:
                         raise ValueError(f"a message of unknown channel {rec.channel_id}")
+                    counts[ch.topic] += 1
+                    if topics is not None and ch.topic not in topics:
+                        continue
                     sc = schemas.get(ch.schema_id)
                     msg = None
                     if decode:
@@ -149,6 +156,7 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
                             msg = dec(rec.data) if dec else None
                         except Exception:         # noqa: BLE001 - a damaged payload
                             undecodable += 1
+                            counts[ch.topic] -= 1
                             continue
                     out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
                                           rec.data, msg))
@@ -169,4 +177,4 @@ def read_log(path: str | Path, decode: bool = True) -> Log:
                        if ch.schema_id in schemas else "",
                        "message_encoding": ch.message_encoding, "metadata": dict(ch.metadata)}
             for ch in channels.values()}
-    return Log(str(p), out, info, not damage, profile, damage)
+    return Log(str(p), out, info, not damage, profile, damage, dict(counts))

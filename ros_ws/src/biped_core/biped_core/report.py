@@ -27,6 +27,10 @@ MODES = {0: "event", 1: "transition", 2: "nominal"}
 STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LOCKSTEP_TIMEOUT",
           5: "STEP_LIMIT", 6: "PAUSED", 7: "FAULT", 8: "FOREIGN_TRAFFIC"}
 CONSTRAINT_VIOLATED = 3
+# What the report reads of a log (the rest, markers, joint states and the clock, is counted
+# but not kept: a long run's log need not fit in memory).
+REPORT_TOPICS = ("/biped/impact", "/biped/step_command", "/biped/state",
+                 "/biped/torque_command", "/biped/status")
 
 
 def _stamp(msg) -> float:
@@ -148,7 +152,7 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     convergence tolerance and physical limits)."""
     tol = params.feedback.convergence_tol
     limits = C.PhysicalLimits.from_params(params)
-    log = read_log(log_path)
+    log = read_log(log_path, topics=REPORT_TOPICS)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = step_table(log, limits)

@@ -47,6 +47,7 @@ class WorldPlacement:
     p: np.ndarray = field(default_factory=lambda: np.zeros(3))
     L: np.ndarray = field(default_factory=lambda: np.eye(3))
     footprints: list[Footprint] = field(default_factory=list)
+    keep: int = 0           # footprints kept, the latest (0: every one of the walk)
 
     def __post_init__(self):
         if not self.footprints:
@@ -71,6 +72,8 @@ class WorldPlacement:
         self.step += 1
         fp = Footprint(self.step, self.p.copy(), self.heading, self.left_stance)
         self.footprints.append(fp)
+        if self.keep:
+            del self.footprints[:-self.keep]
         return fp
 
 
