@@ -92,7 +92,8 @@ def test_two_systems_on_one_domain_are_caught(tmp_path):
         finally:
             other.stop()
     foreign = [m for m in c.status_history if m.status == 8]
-    assert foreign and "another run" in foreign[0].reason or "publishers" in foreign[0].reason
+    assert foreign and ("another run" in foreign[0].reason or
+                        "publishers" in foreign[0].reason), foreign
 
 
 def walking_launcher(tmp_path, settle: float = 2.0):

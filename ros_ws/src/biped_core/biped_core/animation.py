@@ -22,8 +22,45 @@ GAIT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
                 "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
-def _stamp(msg) -> float:
+@dataclass(slots=True)
+class Tick:
+    """A 1 kHz message (HybridState or TorqueCommand) as the report keeps it: what it reads
+    of it, without the weight of the decoded message."""
+
+    stamp: float                    # [s]
+    run_id: int
+    step_index: int
+    stance_leg: int                 # -1 for a torque command
+    values: np.ndarray              # q then dq (16), or the effort (6)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.values[:NQ]
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self.values[NQ:]
+
+    @property
+    def effort(self) -> np.ndarray:
+        return self.values
+
+
+def stamp_seconds(msg) -> float:
+    """The header stamp of a decoded message (or a Tick's) [s]."""
+    if isinstance(msg, Tick):
+        return msg.stamp
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def state_tick(msg) -> Tick:
+    return Tick(stamp_seconds(msg), msg.run_id, msg.step_index, msg.stance_leg,
+                np.concatenate([msg.q, msg.dq]).astype(float))
+
+
+def torque_tick(msg) -> Tick:
+    return Tick(stamp_seconds(msg), msg.run_id, msg.step_index, -1,
+                np.asarray(msg.effort, dtype=float))
 
 
 @dataclass
@@ -44,7 +81,7 @@ class LoggedWalk:
 def logged_walk(model: BipedModel, states: list, impacts: list, commands: dict) -> LoggedWalk:
     """Rebuild the world placement of a run from its HybridStates, ImpactEvents (step 0 the
     reset) and StepCommands (by step index)."""
-    t0 = _stamp(impacts[0]) if impacts else (_stamp(states[0]) if states else 0.0)
+    t0 = stamp_seconds(impacts[0]) if impacts else (stamp_seconds(states[0]) if states else 0.0)
     world = WorldPlacement()
     placements = {1: (world.p.copy(), world.L.copy())}
     for ev in impacts:
@@ -53,14 +90,14 @@ def logged_walk(model: BipedModel, states: list, impacts: list, commands: dict) 
         imp = model.impact(np.asarray(ev.pre_impact_state, dtype=float))
         world.impact(imp.swing_foot, imp.swing_yaw)
         placements[world.step] = (world.p.copy(), world.L.copy())
-    t = np.array([_stamp(s) - t0 for s in states])
+    t = np.array([stamp_seconds(s) - t0 for s in states])
     return LoggedWalk(
         t=t, steps=np.array([s.step_index for s in states]),
         x=np.array([np.concatenate([s.q, s.dq]) for s in states]) if states
         else np.zeros((0, 2 * NQ)),
         stance=np.array([s.stance_leg for s in states]), placements=placements,
         footprints=list(world.footprints),
-        impact_times=[_stamp(ev) - t0 for ev in impacts if ev.step_index > 0],
+        impact_times=[stamp_seconds(ev) - t0 for ev in impacts if ev.step_index > 0],
         gait_of_step={k: c.gait for k, c in commands.items()},
         transition_steps={k for k, c in commands.items() if c.mode == 1})
 
@@ -185,15 +222,15 @@ def write_footprints(walk: LoggedWalk, path: Path) -> None:
 def physical_torques(walk: LoggedWalk, torques: list, t0: float):
     """(t, U): the torque commands as torques of the physical joints (right/left hip roll,
     hip pitch, knee), by the stance leg of the state each answers."""
-    stance_at = {round(float(walk.t[i] + t0), 9): (walk.x[i], int(walk.stance[i]))
-                 for i in range(len(walk.t))}
+    tick_at = {round(float(walk.t[i] + t0), 9): i for i in range(len(walk.t))}
     ts, us = [], []
     for c in torques:
-        t = _stamp(c)
-        xs = stance_at.get(round(t, 9))
-        if xs is None:
+        t = stamp_seconds(c)
+        i = tick_at.get(round(t, 9))
+        if i is None:
             continue
-        _, _, eff = physical_joints(xs[0][:NQ], xs[0][NQ:], np.asarray(c.effort), xs[1])
+        x = walk.x[i]
+        _, _, eff = physical_joints(x[:NQ], x[NQ:], np.asarray(c.effort), int(walk.stance[i]))
         ts.append(t - t0)
         us.append(eff[:6])
     return np.array(ts), np.array(us).reshape(-1, 6)

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from collections.abc import Collection
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import BipedError
 
 
-@dataclass
+@dataclass(slots=True)
 class LogMessage:
     topic: str
     schema: str
@@ -85,10 +85,13 @@ def _lost_damage(lost: dict) -> str:
 
 
 def read_log(path: str | Path, decode: bool = True,
-             topics: Collection[str] | None = None) -> Log:
+             topics: Collection[str] | None = None,
+             slim: Mapping[str, Callable[[object], object]] | None = None) -> Log:
     """All readable messages of a log in log-time order, decoded with their schemas; with
     ``topics``, only those of these topics are kept (every message is still read and its
-    chunk's CRC checked, so ``topics=()`` checks a log in constant memory)."""
+    chunk's CRC checked, so ``topics=()`` checks a log in constant memory). ``slim`` maps a
+    topic to what its decoded messages are kept as, without their bytes (a long run has
+    millions of 1 kHz messages: kept whole, they would not fit in memory)."""
     from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
@@ -158,8 +161,10 @@ def read_log(path: str | Path, decode: bool = True,
                             undecodable += 1
                             counts[ch.topic] -= 1
                             continue
+                    keep_as = slim.get(ch.topic) if slim and msg is not None else None
                     out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
-                                          rec.data, msg))
+                                          b"" if keep_as else rec.data,
+                                          keep_as(msg) if keep_as else msg))
         except Exception as exc:                  # noqa: BLE001 - any damage ends the read
             where = f.tell() if not f.closed else size
             damage = f"unreadable from about byte {where} of {size} ({_describe(exc)})"

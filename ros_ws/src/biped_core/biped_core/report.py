@@ -16,7 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from . import constraints as C
-from .animation import logged_walk, physical_torques, plot_torques, write_footprints, write_walk_gif
+from .animation import (
+    logged_walk,
+    physical_torques,
+    plot_torques,
+    stamp_seconds,
+    state_tick,
+    torque_tick,
+    write_footprints,
+    write_walk_gif,
+)
 from .mcaplog import Log, read_log
 from .model import BipedModel
 from .modes import StepMode
@@ -28,13 +37,9 @@ STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LO
           5: "STEP_LIMIT", 6: "PAUSED", 7: "FAULT", 8: "FOREIGN_TRAFFIC"}
 CONSTRAINT_VIOLATED = 3
 # What the report reads of a log (the rest, markers, joint states and the clock, is counted
-# but not kept: a long run's log need not fit in memory).
+# but not kept; the 1 kHz topics are kept as Ticks: a long run's log need not fit in memory).
 REPORT_TOPICS = ("/biped/impact", "/biped/step_command", "/biped/state",
                  "/biped/torque_command", "/biped/status")
-
-
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def last_run(log: Log) -> int | None:
@@ -79,7 +84,7 @@ def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:
             **C.keyed(impact_values(ev)),
             "step_length": float(ev.step_length), "step_duration": float(ev.step_duration),
             "violations": [m.message(k) for m in C.violations(impact_values(ev), limits)],
-            "time": _stamp(ev), "pre_impact_state": list(ev.pre_impact_state),
+            "time": stamp_seconds(ev), "pre_impact_state": list(ev.pre_impact_state),
         })
     return rows
 
@@ -104,11 +109,11 @@ def _figures(log: Log, rows: list[dict], out: Path, params) -> int:
     import matplotlib.pyplot as plt
     run = last_run(log)
     impacts = run_messages(log, "/biped/impact", run)
-    t0 = _stamp(impacts[0]) if impacts else 0.0
+    t0 = stamp_seconds(impacts[0]) if impacts else 0.0
     states = run_messages(log, "/biped/state", run)
     torques = run_messages(log, "/biped/torque_command", run)
     if states:
-        X = np.array([list(s.q) + list(s.dq) for s in states])
+        X = np.array([s.values for s in states])
         steps = np.array([s.step_index for s in states])
         fig, axes = plt.subplots(2, 2, figsize=(10, 8))
         for ax, i in zip(axes.flat, range(4, 8)):
@@ -152,7 +157,8 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     convergence tolerance and physical limits)."""
     tol = params.feedback.convergence_tol
     limits = C.PhysicalLimits.from_params(params)
-    log = read_log(log_path, topics=REPORT_TOPICS)
+    log = read_log(log_path, topics=REPORT_TOPICS,
+                   slim={"/biped/state": state_tick, "/biped/torque_command": torque_tick})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = step_table(log, limits)
