@@ -35,7 +35,11 @@ class LiveView:
 
     def __init__(self, port: int, host: str = HOST):
         # Only a run that asks for the live view loads the SDK.
-        import foxglove
+        try:
+            import foxglove
+        except ImportError as exc:
+            raise BipedError(f"the live view needs the foxglove-sdk package ({exc}); "
+                             f"make setup installs it") from None
 
         self._fg = foxglove
         try:
