@@ -228,3 +228,20 @@ def test_the_live_view_needs_a_free_port_and_the_recorder(tmp_path):
                                timeout=60)
             assert r.returncode == 2 and fragment in r.stderr, r.stderr
             assert "Traceback" not in r.stderr and not (tmp_path / "r").exists()
+
+
+def test_a_log_is_read_through_keeping_only_what_is_asked(log):
+    """The launcher's log check keeps nothing; the report keeps the 1 kHz topics as columns
+    equal to the decoded messages."""
+    from biped_core.animation import Ticks
+    full = read_log(log)
+    none = read_log(log, decode=False, topics=())
+    assert none.messages == [] and none.complete and none.counts() == full.counts()
+    ticks = Ticks(16)
+    lg = read_log(log, topics=("/biped/state",), slim={"/biped/state": ticks.add})
+    cols = ticks.of_run(None)
+    states = [m.msg for m in full.topic("/biped/state")]
+    assert lg.messages == [] and len(cols) == len(states) > 1000
+    assert np.array_equal(cols.values, [list(s.q) + list(s.dq) for s in states])
+    assert np.array_equal(cols.steps, [s.step_index for s in states])
+    assert np.array_equal(cols.t, [stamp(s) for s in states])

@@ -7,6 +7,7 @@ logged states and impacts; the robot model (the parameter file's) gives the poin
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,45 +23,52 @@ GAIT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
                 "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
-@dataclass(slots=True)
-class Tick:
-    """A 1 kHz message (HybridState or TorqueCommand) as the report keeps it: what it reads
-    of it, without the weight of the decoded message."""
-
-    stamp: float                    # [s]
-    run_id: int
-    step_index: int
-    stance_leg: int                 # -1 for a torque command
-    values: np.ndarray              # q then dq (16), or the effort (6)
-
-    @property
-    def q(self) -> np.ndarray:
-        return self.values[:NQ]
-
-    @property
-    def dq(self) -> np.ndarray:
-        return self.values[NQ:]
-
-    @property
-    def effort(self) -> np.ndarray:
-        return self.values
-
-
 def stamp_seconds(msg) -> float:
-    """The header stamp of a decoded message (or a Tick's) [s]."""
-    if isinstance(msg, Tick):
-        return msg.stamp
+    """The header stamp of a decoded message [s]."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def state_tick(msg) -> Tick:
-    return Tick(stamp_seconds(msg), msg.run_id, msg.step_index, msg.stance_leg,
-                np.concatenate([msg.q, msg.dq]).astype(float))
+@dataclass
+class TickArrays:
+    """The 1 kHz messages of one run and topic, in stamp order, as arrays."""
+
+    t: np.ndarray                   # (N,) header stamps [s]
+    steps: np.ndarray               # (N,) step index
+    stance: np.ndarray              # (N,) stance leg (HybridState; -1 for torques)
+    values: np.ndarray              # (N, 16) q then dq, or (N, 6) the effort
+
+    def __len__(self) -> int:
+        return len(self.t)
 
 
-def torque_tick(msg) -> Tick:
-    return Tick(stamp_seconds(msg), msg.run_id, msg.step_index, -1,
-                np.asarray(msg.effort, dtype=float))
+class Ticks:
+    """What the report reads of a 1 kHz topic (HybridState or TorqueCommand), kept as
+    columns while the log is read: 4 + n numbers per message instead of a decoded message
+    each (a long run has millions). ``add`` is read_log's ``slim`` for the topic."""
+
+    FIELDS = 4                      # stamp, run_id, step_index, stance_leg
+
+    def __init__(self, width: int):
+        self.width = width
+        self._buf = array("d")
+
+    def add(self, msg) -> None:
+        """Keep the numbers of ``msg``; returns None, so read_log keeps no message."""
+        if self.width == 2 * NQ:
+            self._buf.extend((stamp_seconds(msg), msg.run_id, msg.step_index, msg.stance_leg))
+            self._buf.extend(msg.q)
+            self._buf.extend(msg.dq)
+        else:
+            self._buf.extend((stamp_seconds(msg), msg.run_id, msg.step_index, -1.0))
+            self._buf.extend(msg.effort)
+
+    def of_run(self, run: int | None) -> TickArrays:
+        rows = np.frombuffer(self._buf, dtype=float).reshape(-1, self.FIELDS + self.width)
+        if run is not None:
+            rows = rows[rows[:, 1] == run]
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        return TickArrays(rows[:, 0].copy(), rows[:, 2].astype(int), rows[:, 3].astype(int),
+                          rows[:, self.FIELDS:].copy())
 
 
 @dataclass
@@ -78,10 +86,11 @@ class LoggedWalk:
     transition_steps: set[int]
 
 
-def logged_walk(model: BipedModel, states: list, impacts: list, commands: dict) -> LoggedWalk:
+def logged_walk(model: BipedModel, states: TickArrays, impacts: list,
+                commands: dict) -> LoggedWalk:
     """Rebuild the world placement of a run from its HybridStates, ImpactEvents (step 0 the
     reset) and StepCommands (by step index)."""
-    t0 = stamp_seconds(impacts[0]) if impacts else (stamp_seconds(states[0]) if states else 0.0)
+    t0 = stamp_seconds(impacts[0]) if impacts else (states.t[0] if len(states) else 0.0)
     world = WorldPlacement()
     placements = {1: (world.p.copy(), world.L.copy())}
     for ev in impacts:
@@ -90,12 +99,9 @@ def logged_walk(model: BipedModel, states: list, impacts: list, commands: dict) 
         imp = model.impact(np.asarray(ev.pre_impact_state, dtype=float))
         world.impact(imp.swing_foot, imp.swing_yaw)
         placements[world.step] = (world.p.copy(), world.L.copy())
-    t = np.array([stamp_seconds(s) - t0 for s in states])
     return LoggedWalk(
-        t=t, steps=np.array([s.step_index for s in states]),
-        x=np.array([np.concatenate([s.q, s.dq]) for s in states]) if states
-        else np.zeros((0, 2 * NQ)),
-        stance=np.array([s.stance_leg for s in states]), placements=placements,
+        t=states.t - t0, steps=states.steps, x=states.values.reshape(-1, 2 * NQ),
+        stance=states.stance, placements=placements,
         footprints=list(world.footprints),
         impact_times=[stamp_seconds(ev) - t0 for ev in impacts if ev.step_index > 0],
         gait_of_step={k: c.gait for k, c in commands.items()},
@@ -219,18 +225,17 @@ def write_footprints(walk: LoggedWalk, path: Path) -> None:
     plt.close(fig)
 
 
-def physical_torques(walk: LoggedWalk, torques: list, t0: float):
+def physical_torques(walk: LoggedWalk, torques: TickArrays, t0: float):
     """(t, U): the torque commands as torques of the physical joints (right/left hip roll,
     hip pitch, knee), by the stance leg of the state each answers."""
     tick_at = {round(float(walk.t[i] + t0), 9): i for i in range(len(walk.t))}
     ts, us = [], []
-    for c in torques:
-        t = stamp_seconds(c)
-        i = tick_at.get(round(t, 9))
+    for t, effort in zip(torques.t, torques.values):
+        i = tick_at.get(round(float(t), 9))
         if i is None:
             continue
         x = walk.x[i]
-        _, _, eff = physical_joints(x[:NQ], x[NQ:], np.asarray(c.effort), int(walk.stance[i]))
+        _, _, eff = physical_joints(x[:NQ], x[NQ:], effort, int(walk.stance[i]))
         ts.append(t - t0)
         us.append(eff[:6])
     return np.array(ts), np.array(us).reshape(-1, 6)

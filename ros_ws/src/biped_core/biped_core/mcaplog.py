@@ -90,8 +90,9 @@ def read_log(path: str | Path, decode: bool = True,
     """All readable messages of a log in log-time order, decoded with their schemas; with
     ``topics``, only those of these topics are kept (every message is still read and its
     chunk's CRC checked, so ``topics=()`` checks a log in constant memory). ``slim`` maps a
-    topic to what its decoded messages are kept as, without their bytes (a long run has
-    millions of 1 kHz messages: kept whole, they would not fit in memory)."""
+    topic to a function of its decoded messages: its result is kept instead, without the
+    bytes, or nothing if it is None (the function keeps what it needs: a long run has
+    millions of 1 kHz messages, which kept whole would not fit in memory)."""
     from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
@@ -161,10 +162,15 @@ def read_log(path: str | Path, decode: bool = True,
                             undecodable += 1
                             counts[ch.topic] -= 1
                             continue
-                    keep_as = slim.get(ch.topic) if slim and msg is not None else None
+                    if slim and msg is not None and ch.topic in slim:
+                        kept = slim[ch.topic](msg)
+                        if kept is None:            # the caller keeps what it needs of it
+                            continue
+                        out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
+                                              b"", kept))
+                        continue
                     out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
-                                          b"" if keep_as else rec.data,
-                                          keep_as(msg) if keep_as else msg))
+                                          rec.data, msg))
         except Exception as exc:                  # noqa: BLE001 - any damage ends the read
             where = f.tell() if not f.closed else size
             damage = f"unreadable from about byte {where} of {size} ({_describe(exc)})"

@@ -17,17 +17,16 @@ import numpy as np
 
 from . import constraints as C
 from .animation import (
+    Ticks,
     logged_walk,
     physical_torques,
     plot_torques,
     stamp_seconds,
-    state_tick,
-    torque_tick,
     write_footprints,
     write_walk_gif,
 )
 from .mcaplog import Log, read_log
-from .model import BipedModel
+from .model import NQ, NU, BipedModel
 from .modes import StepMode
 from .serialize import plain
 from .supervisor import first_below
@@ -37,7 +36,8 @@ STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LO
           5: "STEP_LIMIT", 6: "PAUSED", 7: "FAULT", 8: "FOREIGN_TRAFFIC"}
 CONSTRAINT_VIOLATED = 3
 # What the report reads of a log (the rest, markers, joint states and the clock, is counted
-# but not kept; the 1 kHz topics are kept as Ticks: a long run's log need not fit in memory).
+# but not kept; the 1 kHz topics are kept as columns (Ticks): a long run's log need not fit
+# in memory).
 REPORT_TOPICS = ("/biped/impact", "/biped/step_command", "/biped/state",
                  "/biped/torque_command", "/biped/status")
 
@@ -102,7 +102,8 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _figures(log: Log, rows: list[dict], out: Path, params) -> int:
+def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
+             torque_ticks: Ticks) -> int:
     """The report's figures; returns the number of frames of walk.gif."""
     import matplotlib
     matplotlib.use("Agg")
@@ -110,11 +111,9 @@ def _figures(log: Log, rows: list[dict], out: Path, params) -> int:
     run = last_run(log)
     impacts = run_messages(log, "/biped/impact", run)
     t0 = stamp_seconds(impacts[0]) if impacts else 0.0
-    states = run_messages(log, "/biped/state", run)
-    torques = run_messages(log, "/biped/torque_command", run)
-    if states:
-        X = np.array([s.values for s in states])
-        steps = np.array([s.step_index for s in states])
+    states, torques = state_ticks.of_run(run), torque_ticks.of_run(run)
+    if len(states):
+        X, steps = states.values, states.steps
         fig, axes = plt.subplots(2, 2, figsize=(10, 8))
         for ax, i in zip(axes.flat, range(4, 8)):
             for k in np.unique(steps):
@@ -131,10 +130,10 @@ def _figures(log: Log, rows: list[dict], out: Path, params) -> int:
     commands = {m.step_index: m for m in run_messages(log, "/biped/step_command", run)}
     model = BipedModel(params.robot)
     walk = logged_walk(model, states, impacts, commands)
-    if torques and states:
+    if len(torques) and len(states):
         t, U = physical_torques(walk, torques, t0)
         plot_torques(walk, t, U, out / "torques.png")
-    if states:
+    if len(states):
         write_footprints(walk, out / "footprints.png")
         frames = write_walk_gif(model, walk, out / "walk.gif")
     else:
@@ -157,8 +156,9 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     convergence tolerance and physical limits)."""
     tol = params.feedback.convergence_tol
     limits = C.PhysicalLimits.from_params(params)
+    states, torques = Ticks(2 * NQ), Ticks(NU)
     log = read_log(log_path, topics=REPORT_TOPICS,
-                   slim={"/biped/state": state_tick, "/biped/torque_command": torque_tick})
+                   slim={"/biped/state": states.add, "/biped/torque_command": torques.add})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = step_table(log, limits)
@@ -191,6 +191,6 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     (out / "steps.md").write_text(format_table(rows) + "\n")
-    summary["walk_gif_frames"] = _figures(log, rows, out, params)
+    summary["walk_gif_frames"] = _figures(log, rows, out, params, states, torques)
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     return summary
