@@ -94,8 +94,11 @@ class TransitionDesign:
                 "seconds": self.seconds}
 
 
-# The optimizer meets (26) with 0.1 % to spare, so the strict inequality holds after the
-# rounding of the final re-simulation (the constraint is active at the optimum).
+# The optimizer meets (26) and the torque bound with 0.1 % to spare, so that they still hold
+# in the verdict: the final re-simulation rounds differently, and it samples the torque
+# every 1 ms where the design samples every 2 ms (a design held to the bound itself ended
+# at 9.0170 N m there and 9.0183 at 1 ms, outside the envelope of 9.0170). Both constraints
+# are active at the optimum.
 DESIGN_MARGIN = 0.999
 DESIGN_TOL = 1e-10
 N_MARGINS = 2 + len(C.CONSTRAINTS)      # (26), an impact at all, the physical constraints
@@ -154,6 +157,7 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
         torque_bound = torque_envelope(params, sim, source, target)
     bounded = bool(np.isfinite(torque_bound))
     limits = step_limits(params, torque_bound)
+    design_limits = step_limits(params, torque_bound * DESIGN_MARGIN)
     settings = StepSettings.from_params(params, source.step_duration, rtol=rtol, atol=rtol,
                                         record_dt=2e-3)
     cache: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
@@ -167,8 +171,9 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
             try:
                 ts = transition_step(sim, source, target, np.asarray(xi, float), settings)
                 cache[key] = (ts.step.peak_torque if ts.step.impacted else np.inf,
-                              transition_margins(ts, limits, delta, DESIGN_MARGIN),
-                              transition_margins(ts, limits, delta, DESIGN_MARGIN, torque=False))
+                              transition_margins(ts, design_limits, delta, DESIGN_MARGIN),
+                              transition_margins(ts, design_limits, delta, DESIGN_MARGIN,
+                                                 torque=False))
             except (RuntimeError, np.linalg.LinAlgError):
                 cache[key] = (np.inf, -np.ones(N_MARGINS), -np.ones(N_MARGINS - 1))
         return cache[key]
