@@ -237,7 +237,7 @@ def test_a_log_is_read_through_keeping_only_what_is_asked(log):
     full = read_log(log)
     none = read_log(log, decode=False, topics=())
     assert none.messages == [] and none.complete and none.counts() == full.counts()
-    ticks = Ticks(16)
+    ticks = Ticks.states()
     lg = read_log(log, topics=("/biped/state",), slim={"/biped/state": ticks.add})
     cols = ticks.of_run(None)
     states = [m.msg for m in full.topic("/biped/state")]

@@ -8,12 +8,13 @@ logged states and impacts; the robot model (the parameter file's) gives the poin
 from __future__ import annotations
 
 from array import array
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .model import NQ, PHYSICAL_JOINTS, BipedModel, physical_joints
+from .model import NQ, NU, PHYSICAL_JOINTS, BipedModel, physical_joints
 from .world import LINKS, MASSES, Footprint, WorldPlacement, body_points
 
 FPS = 10                    # frames per second of simulated time
@@ -48,19 +49,24 @@ class Ticks:
 
     FIELDS = 4                      # stamp, run_id, step_index, stance_leg
 
-    def __init__(self, width: int):
+    def __init__(self, width: int, values: Callable[[object], Iterable[float]]):
         self.width = width
+        self._values = values
         self._buf = array("d")
+
+    @classmethod
+    def states(cls) -> "Ticks":
+        return cls(2 * NQ, lambda m: (*m.q, *m.dq))
+
+    @classmethod
+    def torques(cls) -> "Ticks":
+        return cls(NU, lambda m: m.effort)
 
     def add(self, msg) -> None:
         """Keep the numbers of ``msg``; returns None, so read_log keeps no message."""
-        if self.width == 2 * NQ:
-            self._buf.extend((stamp_seconds(msg), msg.run_id, msg.step_index, msg.stance_leg))
-            self._buf.extend(msg.q)
-            self._buf.extend(msg.dq)
-        else:
-            self._buf.extend((stamp_seconds(msg), msg.run_id, msg.step_index, -1.0))
-            self._buf.extend(msg.effort)
+        self._buf.extend((stamp_seconds(msg), msg.run_id, msg.step_index,
+                          getattr(msg, "stance_leg", -1)))
+        self._buf.extend(self._values(msg))
 
     def of_run(self, run: int | None) -> TickArrays:
         rows = np.frombuffer(self._buf, dtype=float).reshape(-1, self.FIELDS + self.width)

@@ -26,7 +26,7 @@ from .animation import (
     write_walk_gif,
 )
 from .mcaplog import Log, read_log
-from .model import NQ, NU, BipedModel
+from .model import BipedModel
 from .modes import StepMode
 from .serialize import plain
 from .supervisor import first_below
@@ -156,7 +156,7 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     convergence tolerance and physical limits)."""
     tol = params.feedback.convergence_tol
     limits = C.PhysicalLimits.from_params(params)
-    states, torques = Ticks(2 * NQ), Ticks(NU)
+    states, torques = Ticks.states(), Ticks.torques()
     log = read_log(log_path, topics=REPORT_TOPICS,
                    slim={"/biped/state": states.add, "/biped/torque_command": torques.add})
     out = Path(out)
