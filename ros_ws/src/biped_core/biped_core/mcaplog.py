@@ -162,15 +162,13 @@ def read_log(path: str | Path, decode: bool = True,
                             undecodable += 1
                             counts[ch.topic] -= 1
                             continue
+                    data = rec.data
                     if slim and msg is not None and ch.topic in slim:
-                        kept = slim[ch.topic](msg)
-                        if kept is None:            # the caller keeps what it needs of it
+                        msg, data = slim[ch.topic](msg), b""
+                        if msg is None:             # the caller keeps what it needs of it
                             continue
-                        out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
-                                              b"", kept))
-                        continue
                     out.append(LogMessage(ch.topic, sc.name if sc else "", rec.log_time,
-                                          rec.data, msg))
+                                          data, msg))
         except Exception as exc:                  # noqa: BLE001 - any damage ends the read
             where = f.tell() if not f.closed else size
             damage = f"unreadable from about byte {where} of {size} ({_describe(exc)})"
