@@ -141,13 +141,13 @@ def test_a_stopped_sweep_leaves_no_worker_behind(tmp_path, to_group):
 
 def test_a_computation_that_does_not_reach_its_goal_is_status_1_not_bad_input(monkeypatch,
                                                                               capsys):
-    from biped_core import cli
+    from biped_core import cli, commands
     from biped_core.errors import ComputationError
 
     def fails(_args):
         raise ComputationError("gait L12: no feasible design for L = 0.12 m (Iteration limit "
                                "reached)")
-    monkeypatch.setattr(cli, "cmd_simulate", fails)
+    monkeypatch.setattr(commands, "simulate", fails)
     assert cli.main(["simulate", "--gait", "gait1"]) == 1
     assert capsys.readouterr().err.strip() == ("biped: failed: gait L12: no feasible design "
                                                "for L = 0.12 m (Iteration limit reached)")

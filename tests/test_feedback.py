@@ -88,8 +88,9 @@ def test_algorithm1_moves_only_when_both_conditions_hold(params, library):
         dx_prev = x_prev - x_star
         dx = res.steps[k].x_minus - x_star
         m = idx[k]
-        # Replay Algorithm 1 independently from the recorded states.
-        while m < 4:
+        # Replay Algorithm 1 independently from the recorded states; below the convergence
+        # tolerance (the dead band) the gain is kept.
+        while m < 4 and np.linalg.norm(dx) >= params.feedback.convergence_tol:
             beta = -gains[names[m]] @ dx
             if np.linalg.norm(dx) < np.linalg.norm(dx_prev) and np.linalg.norm(beta) < 5e-2:
                 m += 1

@@ -106,7 +106,7 @@ def test_compiled_stages_integrate_as_scipys_dop853(sim, library, cost):
     from biped_core.integrator import ClosedLoopDOP853
     g = library.gait("gait2")
     out = event_output(g.x_plus, g.x_star, np.full(NU, 0.02))
-    rhs = sim.closed_loop_cost_rhs(out) if cost else sim.closed_loop_rhs(out)
+    rhs = sim.closed_loop_rhs(out, cost)
     y0 = np.append(g.x_plus, 0.0) if cost else g.x_plus
     ref = DOP853(rhs, 0.0, y0, 0.25, rtol=1e-10, atol=1e-10)
     ours = ClosedLoopDOP853(rhs, y0, 0.25, 1e-10, 1e-10, sim.controller, out, cost)

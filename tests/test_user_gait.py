@@ -107,7 +107,9 @@ def test_an_infeasible_transition_is_saved_marked_and_routed_around(tmp_path):
     proc = biped("transition", "design", "--from", "L12", "--to", "L20", "--save",
                  "--maxiter", "30", "--library", str(shipped), "--out",
                  str(tmp_path / "lib2.yaml"), "--json")
-    assert proc.returncode == 0, proc.stderr
+    # Saved, marked, and still a design that did not reach its goal: status 1, one line.
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.startswith("biped: failed: no feasible xi for L12 -> L20")
     assert "INFEASIBLE" in proc.stderr and "Traceback" not in proc.stderr
     lib = load_library(tmp_path / "lib2.yaml")
     assert not lib.transitions[("L12", "L20")].feasible
@@ -138,7 +140,8 @@ def test_no_command_writes_into_the_shipped_data_by_default(tmp_path):
     before = data_digest()
     proc = biped("transition", "design", "--from", "gait2", "--to", "gait1", "--save",
                  "--maxiter", "20", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+    # 20 evaluations do not reach a feasible xi: saved marked so, and status 1.
+    assert proc.returncode == 1 and "marked INFEASIBLE" in proc.stderr, proc.stderr
     assert (tmp_path / "gait_library.yaml").is_file()
     again = biped("transition", "design", "--from", "gait2", "--to", "gait1", "--save",
                   "--maxiter", "20", cwd=tmp_path)

@@ -20,9 +20,10 @@ from .settings import StepSettings
 
 
 def gait_list(lib: GaitLibrary) -> dict:
+    """The gaits, by step length."""
     return {"gaits": [{"name": g.name, "step_length": g.step_length, "speed": g.speed,
                        "step_duration": g.step_duration, "source": g.source}
-                      for g in lib.gaits.values()]}
+                      for g in (lib.gaits[n] for n in lib.names())]}
 
 
 def gait_check(params, lib: GaitLibrary, name: str) -> dict:
@@ -63,20 +64,36 @@ def gait_check(params, lib: GaitLibrary, name: str) -> dict:
     return out
 
 
-def gains_report(params, lib: GaitLibrary, name: str, reading: str = REDUCED) -> dict:
+def gains_report(params, lib: GaitLibrary, name: str, reading: str = REDUCED,
+                 engine: str = "rigid", progress=None) -> dict:
     """K1..K4 recomputed at the gait's fixed point (in the DLQR ``reading``), and the
-    closed-loop eigenvalues of A - F K_m for each (and for no feedback): Table 2."""
+    closed-loop eigenvalues of A - F K_m for each (and for no feedback): Table 2. With an
+    ``engine`` other than the design model's, its own orbit, Jacobians and gains
+    (``engine_gains``): the report then carries ``orbit`` and the library ``entry``."""
     gait = lib.gait(name)
-    lin = jacobians(params, gait.x_star, StepSettings.from_params(params, gait.step_duration))
+    extra = {}
+    if engine == "rigid":
+        lin = jacobians(params, gait.x_star,
+                        StepSettings.from_params(params, gait.step_duration))
+    else:
+        from .engine_gains import engine_orbit
+        from .plants import PlantSpec
+        orbit = engine_orbit(params, PlantSpec(engine), gait, progress=progress)
+        lin = orbit.lin
+        entry = orbit.entry(params, gait)
+        extra = {"orbit": {k: v for k, v in entry.items() if k not in ("gains",)},
+                 "entry": entry}
     gains = dlqr_gains(lin, params.feedback, reading)
     eig = {n: eigen_pairs(closed_loop_eigenvalues(lin, K), 3) for n, K in gains.items()}
     eig["none"] = eigen_pairs(closed_loop_eigenvalues(lin, None), 3)
     radius = {n: float(np.max(np.abs(closed_loop_eigenvalues(lin, K)))) for n, K in gains.items()}
     radius["none"] = float(np.max(np.abs(lin.eigenvalues)))
-    return {"gait": name, "dlqr": reading, "gains": {n: K.tolist() for n, K in gains.items()},
+    return {"gait": name, "dlqr": reading, "engine": str(engine),
+            "gains": {n: K.tolist() for n, K in gains.items()},
+            "gain_norms": {n: float(np.linalg.norm(K)) for n, K in gains.items()},
             "weights": [{"name": w.name, "Q": w.Q, "R": w.R} for w in params.feedback.dlqr],
             "eigenvalues": eig, "spectral_radius": radius,
-            "open_loop_eigenvalues_all": eigen_pairs(lin.eigenvalues)}
+            "open_loop_eigenvalues_all": eigen_pairs(lin.eigenvalues), **extra}
 
 
 def sampled_vs_continuous(params, lib: GaitLibrary, name: str) -> dict:

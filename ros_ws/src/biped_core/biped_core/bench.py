@@ -169,20 +169,21 @@ def machine() -> dict:
             "machine": platform.machine()}
 
 
+BENCHES: dict[str, Callable] = {
+    "step": bench_step, "sampled": bench_sampled, "jacobian": bench_jacobian,
+    "simulate": bench_simulate, "transition": bench_transition,
+    "gait_design": bench_gait_design, "tradeoff": bench_tradeoff,
+    "robustness": bench_robustness, "gait_add": bench_gait_add,
+}
+GROUPS = tuple(BENCHES)
+
+
 def run(params, lib: GaitLibrary, only: list[str] | None = None,
         extra: dict[str, Callable[[], dict]] | None = None) -> dict:
-    """All benchmarks (or the named groups) as one dict."""
+    """All benchmarks (or the named groups) as one dict; ``extra``: more groups (the ROS
+    system's, which ``biped-ros bench`` adds)."""
     groups: dict[str, Callable[[], dict]] = {
-        "step": lambda: bench_step(params, lib),
-        "sampled": lambda: bench_sampled(params, lib),
-        "jacobian": lambda: bench_jacobian(params, lib),
-        "simulate": lambda: bench_simulate(params, lib),
-        "transition": lambda: bench_transition(params, lib),
-        "gait_design": lambda: bench_gait_design(params, lib),
-        "tradeoff": lambda: bench_tradeoff(params, lib),
-        "robustness": lambda: bench_robustness(params, lib),
-        "gait_add": lambda: bench_gait_add(params, lib),
-    }
+        name: (lambda fn=fn: fn(params, lib)) for name, fn in BENCHES.items()}
     groups.update(extra or {})
     unknown = sorted(set(only or []) - set(groups))
     if unknown:

@@ -8,7 +8,10 @@ A step of the hybrid model (7) is physically valid when, along the whole step,
 * the old stance foot lifts off after the impact that ends the step (its vertical velocity
   just after the impact is > 0);
 * the robot walks forward: theta_dot > 0;
-* every actuator stays within its torque limit: |u_i| <= u_max.
+* every actuator stays within its torque limit: |u_i| <= u_max;
+* and, where an engine can measure them (MuJoCo's contact: ``plants``), the stance foot's
+  contact point slides at most ``max_slip`` and the foot turns at most ``max_stance_yaw``
+  over the step.
 
 These are the "physical constraints" of eqs. (10), (25)-(26). Every consumer (the step
 records and walk summaries, ``biped simulate`` and ``biped transition simulate``, the
@@ -35,6 +38,8 @@ SWING_FOOT = "swing-foot height"
 LIFTOFF = "lift-off velocity"
 THETA_DOT = "theta_dot"
 TORQUE = "torque"
+SLIP = "stance slip"
+STANCE_YAW = "stance yaw"
 
 # The share of the step at each end in which the swing foot is still leaving the ground or
 # already landing: the middle of the step is where a foot that scuffs the ground shows.
@@ -69,22 +74,37 @@ CONSTRAINTS = {c.name: c for c in (
                "the old stance foot lifts off after the impact"),
     Constraint(TORQUE, "peak_torque", "N m", False,
                "every actuator stays within its torque limit"),
+    Constraint(SLIP, "stance_slip", "m", False,
+               "the stance foot's contact point does not slide over the step"),
+    Constraint(STANCE_YAW, "stance_yaw", "rad", False,
+               "the stance foot does not turn over the step"),
 )}
+
+
+# The constraints every step of the design model is judged by (the engine-measured ones, slip
+# and yaw, come on top where an engine measures them).
+MODEL_CONSTRAINTS = (NORMAL_FORCE, FRICTION, SWING_FOOT, THETA_DOT, LIFTOFF, TORQUE)
 
 
 @dataclass(frozen=True)
 class PhysicalLimits:
-    """The limits of the constraints: mu of the ground and u_max of the actuators."""
+    """The limits of the constraints: mu of the ground, u_max of the actuators, and the slip
+    and turn of a stance foot (the ``mujoco`` section; inf without one)."""
 
     mu: float
     torque: float
+    slip: float = math.inf
+    stance_yaw: float = math.inf
 
     @classmethod
     def from_params(cls, params) -> "PhysicalLimits":
-        return cls(params.limits.mu, params.limits.torque)
+        mj = params.mujoco
+        return cls(params.limits.mu, params.limits.torque,
+                   mj.max_slip if mj else math.inf, mj.max_stance_yaw if mj else math.inf)
 
     def limit(self, name: str) -> float:
-        return {FRICTION: self.mu, TORQUE: self.torque}.get(name, 0.0)
+        return {FRICTION: self.mu, TORQUE: self.torque, SLIP: self.slip,
+                STANCE_YAW: self.stance_yaw}.get(name, 0.0)
 
 
 @dataclass(frozen=True)

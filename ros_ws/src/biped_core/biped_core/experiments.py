@@ -14,7 +14,8 @@ from .errors import InputError
 from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NQ, NU, NX
-from .modes import SimMode, StepMode
+from .modes import Convergence, SimMode, StepMode
+from .plants import Conditions
 from .settings import StepSettings
 from .supervisor import GaitSupervisor, WalkResult, first_below, walk
 
@@ -35,14 +36,21 @@ def perturbed_state(x_ref: np.ndarray, velocity: float, perturb_all: bool = Fals
     return x0
 
 
-def walk_summary(result: WalkResult, reference_of, params, first: int = 5) -> dict:
-    """Per-step errors, gains, torques and the physical verdict of a walk.
+def walk_summary(result: WalkResult, sup: GaitSupervisor, params, first: int = 5,
+                 limits: C.PhysicalLimits | None = None) -> dict:
+    """Per-step errors, gains, torques and the physical verdict of a walk (``limits``: the
+    plant's; by default the parameter file's).
 
-    ``steps_to_converge`` is the first step within the convergence tolerance, and null
-    when the walk fell or any of its steps broke a physical constraint."""
-    errs = result.errors(reference_of)
-    verdict = result.verdict(C.PhysicalLimits.from_params(params))
-    conv = first_below(errs, params.feedback.convergence_tol)
+    ``steps_to_converge`` is the first step within the convergence tolerance (to the
+    reference on the design model; the step-to-step change on a plant with an orbit of its
+    own, ``GaitSupervisor``), and null when the walk fell or any of its steps broke a
+    physical constraint. ``orbit_distance`` is the last state's distance to the reference
+    (the design model's orbit), ``final_step_change`` its change over the last step."""
+    errs = result.errors(sup.reference)
+    changes = result.changes()
+    verdict = result.verdict(limits or C.PhysicalLimits.from_params(params))
+    conv = first_below(result.settle_values(sup.convergence, sup.reference),
+                       sup.convergence_tol)
     steps = result.steps
     head = steps[:first]
     per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
@@ -60,41 +68,74 @@ def walk_summary(result: WalkResult, reference_of, params, first: int = 5) -> di
         f"peak_torque_per_joint_first{first}": per_joint.tolist(),
         "min_normal_force": min((s.min_normal_force for s in steps), default=float("nan")),
         "max_friction_ratio": max((s.max_friction_ratio for s in steps), default=float("nan")),
+        "convergence": str(sup.convergence), "convergence_tol": sup.convergence_tol,
+        "step_change_per_step": changes,
+        "final_step_change": changes[-1] if changes else float("nan"),
+        "orbit_distance": errs[-1] if errs else float("nan"),
+        "saturated_ticks_per_step": [s.saturated_ticks for s in steps],
+        **_engine_fields(steps),
         "fell": result.fell,
         **verdict.summary(),
     }
 
 
+def _engine_fields(steps) -> dict:
+    """What an engine measured of each step beyond the model (MuJoCo's contact): slip, yaw,
+    the impact's duration; nothing for the design model's engine."""
+    if not any(s.info for s in steps):
+        return {}
+    return {"stance_slip_per_step": [s.info.get("stance_slip") for s in steps],
+            "stance_yaw_per_step": [s.info.get("stance_yaw") for s in steps],
+            "impact_duration_per_step": [s.info.get("impact_duration") for s in steps]}
+
+
 def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, tol: float,
-               record_dt: float | None):
-    """A simulator, step settings and a supervisor for walking ``gait`` in ``mode``."""
+               record_dt: float | None, cond: Conditions | None = None):
+    """A simulator, step settings and a supervisor for walking ``gait`` in ``mode`` under
+    the conditions ``cond`` (the plant, the measurement noise, the engine's gains)."""
+    cond = cond or Conditions()
     g = lib.gait(gait)
-    sim = Simulator.from_params(params)
+    sim = Simulator.from_params(params, cond.plant, cond.noise.sensor())
     settings = StepSettings.from_params(params, g.step_duration, mode=mode, rtol=tol, atol=tol,
                                         record_dt=record_dt)
-    sup = GaitSupervisor.from_params(params, lib, gait, policy,
-                                     lib.references(settings.mode, settings.control_rate))
+    engine, rate = cond.plant.engine, settings.control_rate
+    walked = lib.for_engine(engine, rate) if cond.gains == "own" else lib
+    known = cond.known_orbit
+    sup = GaitSupervisor.from_params(params, walked, gait, policy,
+                                     lib.references(settings.mode, rate, engine),
+                                     convergence=Convergence.REFERENCE if known
+                                     else Convergence.STEP, noisy=cond.noise.active)
     return sim, settings, sup
 
 
-def _stop(params, stop_on_violation: bool):
-    return C.PhysicalLimits.from_params(params) if stop_on_violation else None
+def conditions_summary(params, lib: GaitLibrary, cond: Conditions | None, mode,
+                       gait: str) -> dict:
+    """The plant, noise and gains of a walk, for its JSON summary (nothing on the design
+    model measured exactly: the summary stays what it always was)."""
+    if cond is None or cond.nominal:
+        return {}
+    rate = params.control.control_rate
+    gains = lib.gains_source(cond.plant.engine, rate)[gait] if cond.gains == "own" else "rigid"
+    return {"plant": cond.describe(params), "gains_of": gains}
 
 
 def perturbation_experiment(params, lib: GaitLibrary, name: str, velocity: float,
                             policy: str, steps: int, perturb_all: bool = False,
                             mode: SimMode = SimMode.CONTINUOUS, record_dt: float | None = None,
                             tol: float = 1e-9, x0: np.ndarray | None = None,
-                            stop_on_violation: bool = False) -> tuple[dict, WalkResult]:
+                            stop_on_violation: bool = False,
+                            cond: Conditions | None = None) -> tuple[dict, WalkResult]:
     """Section 4: start at x_ref + perturbation (or at x0), walk ``steps`` steps."""
-    sim, settings, sup = walk_setup(params, lib, name, policy, mode, tol, record_dt)
+    sim, settings, sup = walk_setup(params, lib, name, policy, mode, tol, record_dt, cond)
     x0 = perturbed_state(sup.reference(name), velocity, perturb_all) if x0 is None else x0
-    result = walk(sim, sup, x0, steps, settings, stop_on_violation=_stop(params,
-                                                                         stop_on_violation))
-    summary = walk_summary(result, sup.reference, params)
+    limits = sim.spec.limits(params)
+    result = walk(sim, sup, x0, steps, settings,
+                  stop_on_violation=limits if stop_on_violation else None)
+    summary = walk_summary(result, sup, params, limits=limits)
     summary.update({"gait": name, "policy": policy, "perturb_velocity": velocity,
                     "perturb_all": perturb_all, "mode": mode,
-                    "initial_error": float(np.linalg.norm(x0 - sup.reference(name)))})
+                    "initial_error": float(np.linalg.norm(x0 - sup.reference(name))),
+                    **conditions_summary(params, lib, cond, mode, name)})
     return summary, result
 
 
@@ -103,7 +144,8 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
                           steps_after: int | None = None, mode: SimMode = SimMode.CONTINUOUS,
                           record_dt: float | None = 2e-3, tol: float = 1e-9,
                           policy: str = "adaptive", window: int = 5,
-                          stop_on_violation: bool = False) -> tuple[dict, WalkResult]:
+                          stop_on_violation: bool = False,
+                          cond: Conditions | None = None) -> tuple[dict, WalkResult]:
     """Section 4: walk the source gait (from its fixed point), request the transition after
     ``steps_before`` steps, and walk on. ``baseline``: None (the transition controller,
     through the library's fewest feasible one-step transitions if ``target`` is no
@@ -111,7 +153,7 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     window is the steps from the request to the last gait switch and the ``window`` steps
     after it."""
     lib.gait(target)
-    sim, settings, sup = walk_setup(params, lib, source, policy, mode, tol, record_dt)
+    sim, settings, sup = walk_setup(params, lib, source, policy, mode, tol, record_dt, cond)
     if target == source:
         raise InputError(f"{source!r} is already the gait walked; name another target")
     if baseline is None:
@@ -121,15 +163,17 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     else:
         path = [source, target]
     steps_after = 20 * (len(path) - 1) if steps_after is None else steps_after
+    limits = sim.spec.limits(params)
     result = walk(sim, sup, sup.reference(source), steps_before + steps_after, settings,
                   requests={steps_before: (target, baseline is None, baseline or "direct")},
-                  stop_on_violation=_stop(params, stop_on_violation))
+                  stop_on_violation=limits if stop_on_violation else None)
     tgt_ref = sup.reference(target)
     k0 = steps_before                               # the request comes after step k0
     after, plans_after = result.steps[k0:], result.plans[k0:]
     errs = [float(np.linalg.norm(s.x_minus - tgt_ref)) for s in after]
-    summary = walk_summary(result, sup.reference, params)
-    conv = first_below(errs, params.feedback.convergence_tol)
+    summary = walk_summary(result, sup, params, limits=limits)
+    settle = errs if sup.convergence == Convergence.REFERENCE else result.changes()[k0:]
+    conv = first_below(settle, sup.convergence_tol)
     switches = [i for i, pl in enumerate(plans_after)
                 if pl.gait != (plans_after[i - 1].gait if i else source)]
     win = after[:(switches[-1] if switches else 0) + 1 + window]
@@ -150,6 +194,7 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
         "min_swing_height": min((s.min_swing_height for s in after), default=float("nan")),
         "min_liftoff_velocity": min((s.impact.liftoff_velocity for s in after if s.impact),
                                     default=float("nan")),
-        "mu": params.limits.mu,
+        "mu": limits.mu,
+        **conditions_summary(params, lib, cond, mode, target),
     })
     return summary, result

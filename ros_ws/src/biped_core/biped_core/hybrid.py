@@ -6,8 +6,14 @@ Two modes share the events of ``events``:
   tolerances <= 1e-9; scipy's method with compiled stages, ``integrator``); used for
   analysis (Poincare maps, design);
 * ``sampled``: the torque is computed at the control rate from the sampled state and held
-  (zero-order hold) while the plant integrates: the ``Plant`` the ROS simulator runs, so
-  that the offline sampled mode and the ROS loop are one loop.
+  (zero-order hold) while the plant integrates: a ``plant.TickPlant``, the one the ROS
+  simulator runs, so that the offline sampled mode and the ROS loop are one loop.
+
+The closed loop is the controller of the design model (the parameter file) on a plant
+(``plants.PlantSpec``, by default the design model itself). On a plant with model error the
+continuous mode integrates the controller's torque on the plant's dynamics; a torque delay,
+saturation, measurement noise (``sensing``) and the MuJoCo engines act at the control rate,
+in the sampled mode only.
 
 A fall ends the step with a reason: theta_dot <= 0, stance-hip height below the limit, no
 impact within the step time limit, or a closed loop that broke down (a singular decoupling
@@ -20,68 +26,87 @@ from typing import Callable
 import numpy as np
 
 from .control import Controller, Output
+from .errors import InputError
 from .events import EventCache, advance
 from .integrator import ClosedLoopDOP853
-from .model import NQ, NX, BipedModel, as_state, joint_torque
+from .model import NQ, NX, BipedModel, ImpactResult, as_state
 from .modes import SimMode
-from .plant import Plant
+from .plant import TickPlant
+from .plants import PlantSpec, make_plant
 from .records import StepRecord, build_record
+from .sensing import Sensor
 from .settings import StepSettings
 
 
 class Simulator:
-    """The closed loop of one robot model: integrates steps in either mode."""
+    """The closed loop: the design model's controller on a plant, in either mode.
 
-    def __init__(self, model: BipedModel, controller: Controller):
+    ``model`` is the plant's robot (its kinematics, impact and physical verdict),
+    ``controller`` the design model's; they are one model unless the plant has model error.
+    """
+
+    def __init__(self, model: BipedModel, controller: Controller, spec: PlantSpec | None = None,
+                 params=None, sensor: Sensor | None = None):
         self.model = model
         self.controller = controller
+        self.spec = spec or PlantSpec()
+        self.params = params
+        self.sensor = sensor or Sensor()
         self.rhs_evals = 0
         self.events = EventCache(model)
-        self._plant: Plant | None = None
+        self._plant: TickPlant | None = None
         self._last_cost = float("nan")
 
     @classmethod
-    def from_params(cls, params) -> "Simulator":
-        model = BipedModel(params.robot)
-        return cls(model, Controller(model, params.control))
+    def from_params(cls, params, plant: PlantSpec | None = None,
+                    sensor: Sensor | None = None) -> "Simulator":
+        """The closed loop of the parameter file's controller on the plant ``plant``."""
+        spec = plant or PlantSpec()
+        design = BipedModel(params.robot)
+        own = spec.params(params)
+        model = design if own.robot == params.robot else BipedModel(own.robot)
+        return cls(model, Controller(design, params.control), spec, params, sensor)
+
+    @property
+    def mismatched(self) -> bool:
+        """The plant's dynamics are not the controller's model (model error)."""
+        return self.model is not self.controller.model
 
     # ---- right-hand sides ------------------------------------------------------------
-    def closed_loop_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
-        ctrl = self.controller
+    def load(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u, ddq) of the closed loop at x: the controller's torque, and the plant's
+        acceleration under it."""
+        if not self.mismatched:
+            return self.controller.closed_loop(output, x)
+        u = self.controller.torque(output, x)
+        return u, self.model.forward_dynamics(x[:NQ], x[NQ:NX], u)
 
-        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
-            self.rhs_evals += 1
-            return ctrl.field(output, x)[0]
-        return rhs
-
-    @staticmethod
-    def _reuse(solver: ClosedLoopDOP853):
-        """(u, ddq) at the solver's state if its last right-hand side was evaluated there:
-        the last stage of a step is its end point (FSAL), so the record need not evaluate
-        the closed loop again."""
-        terms = solver.terms_at_y()
-        if terms is None:
-            return None
-        D, H, dy = terms
-        ddq = dy[NQ:NX]
-        return joint_torque(D, H, ddq), ddq
-
-    def closed_loop_cost_rhs(self, output: Output) -> Callable[[float, np.ndarray], np.ndarray]:
-        """The closed loop with one more state, the running cost int ||u||^2 dt of eq. (10),
-        so that the cost is integrated to the solver's tolerance (smooth in the gait)."""
+    def closed_loop_rhs(self, output: Output, cost: bool = False
+                        ) -> Callable[[float, np.ndarray], np.ndarray]:
+        """dx/dt of the closed loop (with ``cost``, one more state: the running cost
+        int ||u||^2 dt of eq. (10), integrated to the solver's tolerance)."""
         ctrl = self.controller
 
         def rhs(_t: float, y: np.ndarray) -> np.ndarray:
             self.rhs_evals += 1
-            return ctrl.field(output, y, cost=True)[0]
-        return rhs
+            return ctrl.field(output, y, cost=cost)[0]
+
+        def plant_rhs(_t: float, y: np.ndarray) -> np.ndarray:
+            self.rhs_evals += 1
+            u, ddq = self.load(output, y[:NX])
+            dx = np.concatenate([y[NQ:NX], ddq])
+            return np.append(dx, u @ u) if cost else dx
+        return plant_rhs if self.mismatched else rhs
 
     # ---- one step --------------------------------------------------------------------
     def simulate_step(self, x_plus, output: Output, settings: StepSettings) -> StepRecord:
         """Integrate one step of the closed loop from x^+ until impact or a fall."""
         x_plus = as_state(x_plus, "initial state")
         if settings.mode == SimMode.SAMPLED:
-            return self._sampled(x_plus, output, settings)
+            plant = self.plant(settings)
+            plant.begin(x_plus)
+            return self._ticks(plant, output)
+        self.require_continuous()
         evals0 = self.rhs_evals
         ts: list[float] = [0.0]
         xs: list[np.ndarray] = [x_plus.copy()]
@@ -92,7 +117,7 @@ class Simulator:
             # The closed loop broke down: the robot is falling. Keep what was integrated.
             reason = f"integration failed: {exc}"
         rec = build_record(self.model, x_plus, ts, xs, reason, output,
-                           self.rhs_evals - evals0, controller=self.controller,
+                           self.rhs_evals - evals0, load=lambda x: self.load(output, x),
                            loads=loads[:len(xs)])
         if rec.impacted:
             rec.impact = self.model.impact(rec.x_minus)
@@ -100,15 +125,22 @@ class Simulator:
             rec.torque_integral = self._last_cost
         return rec
 
+    def require_continuous(self) -> None:
+        """InputError unless the plant can be integrated in the continuous mode."""
+        s = self.spec
+        if s.engine != "rigid" or s.delay_ticks or s.saturate or self.sensor.active:
+            raise InputError("the MuJoCo engines, a torque delay, saturation and measurement "
+                             "noise act at the control rate: use the sampled mode "
+                             "(--mode sampled)")
+
     def _continuous(self, x_plus, output, settings, ts, xs, loads) -> str:
         events = self.events(settings)
         g_prev = [ev.g(x_plus) for ev in events]
-        if settings.cost:
-            y0, rhs = np.append(x_plus, 0.0), self.closed_loop_cost_rhs(output)
-        else:
-            y0, rhs = x_plus, self.closed_loop_rhs(output)
+        rhs = self.closed_loop_rhs(output, settings.cost)
+        y0 = np.append(x_plus, 0.0) if settings.cost else x_plus
         solver = ClosedLoopDOP853(rhs, y0, settings.t_max, settings.rtol, settings.atol,
-                                  self.controller, output, settings.cost)
+                                  self.controller, output, settings.cost,
+                                  plant=self.model if self.mismatched else None)
         grid = settings.record_dt
         self._last_cost = float("nan")
 
@@ -124,7 +156,7 @@ class Simulator:
             record_grid(solver.dense_output() if grid else None, ts[-1], t)
             ts.append(t)
             xs.append(y[:NX].copy())
-            loads.append(self._reuse(solver))
+            loads.append(solver.load_at_y())
 
         try:
             hit = advance(solver, events, g_prev, on_step, settings.max_steps)
@@ -142,16 +174,41 @@ class Simulator:
             self._last_cost = float(ye[NX])
         return ev.name
 
-    def _sampled(self, x_plus: np.ndarray, output: Output, settings: StepSettings) -> StepRecord:
-        """The step on the ``Plant``: the torque of the sampled state, held one tick."""
+    # ---- the sampled loop ---------------------------------------------------------------
+    def plant(self, settings: StepSettings) -> TickPlant:
+        """The plant of the sampled mode (built once), with these settings."""
         if self._plant is None:
-            self._plant = Plant(self.model, settings, None)
-        plant = self._plant
-        plant.configure(settings)
-        plant.begin(x_plus)
+            self._plant = make_plant(self.params, self.spec, settings, judge=False) \
+                if self.params is not None else _design_plant(self.model, settings)
+        self._plant.configure(settings)
+        return self._plant
+
+    def start(self, x_minus0: np.ndarray, settings: StepSettings) -> ImpactResult:
+        """Start a walk from the pre-impact state x^-_0: the impact that begins step 1 (its
+        ``x_plus``: the state step 1 starts from)."""
+        if settings.mode == SimMode.SAMPLED:
+            return self.plant(settings).reset(x_minus0)
+        self.require_continuous()
+        return self.model.impact(as_state(x_minus0, "initial state"))
+
+    def walk_step(self, x_plus: np.ndarray, output_of: Callable[[np.ndarray], Output],
+                  settings: StepSettings) -> tuple[StepRecord, Output]:
+        """The next step of a walk started with ``start``: (its record, its output). The
+        output is built by ``output_of`` from the step's first state as the controller
+        measures it; in the sampled mode the plant goes on from where the last step left
+        it (an engine's state is more than the model's 16 numbers)."""
+        if settings.mode != SimMode.SAMPLED:
+            out = output_of(x_plus)
+            return self.simulate_step(x_plus, out, settings), out
+        plant = self.plant(settings)
+        out = output_of(self.sensor.measure(plant.x))
+        return self._ticks(plant, out), out
+
+    def _ticks(self, plant: TickPlant, output: Output) -> StepRecord:
+        """The step on the plant: the torque of the measured state, held one tick."""
         while True:
             try:
-                u = self.controller.torque(output, plant.x)
+                u = self.controller.torque(output, self.sensor.measure(plant.x))
             except np.linalg.LinAlgError as exc:
                 return plant.abort(f"integration failed: {exc}")
             if not np.all(np.isfinite(u)):
@@ -160,3 +217,8 @@ class Simulator:
             res = plant.tick(u)
             if res.record is not None:
                 return res.record
+
+
+def _design_plant(model: BipedModel, settings: StepSettings) -> TickPlant:
+    from .plant import Plant
+    return Plant(model, settings, None)

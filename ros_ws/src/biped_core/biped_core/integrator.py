@@ -18,6 +18,11 @@ loop of ``_step_impl`` below is scipy's ``RungeKutta._step_impl`` with that one 
 changed), the dense output and its three extra stages. The steps taken and the states they
 reach are therefore scipy's, to rounding (a test compares the two step by step).
 
+On a plant that is not the design model (model error, ``plants``) the closed loop is the
+controller's torque of eq. (11), computed from the design model's D and H, acting on the
+plant's own dynamics: per stage ``controller_torque`` (compiled) gives u, Pinocchio's ABA on
+the plant's model the accelerations, and ``plant_field_stage`` the stage.
+
 ``plant_stage`` does the same for the zero-order-hold plant: one RK45 (Dormand-Prince
 5(4)) step of scipy's tableau over a control tick, with Pinocchio's ABA between the stages
 (``plant.Plant``).
@@ -25,13 +30,14 @@ reach are therefore scipy's, to rounding (a test compares the two step by step).
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from numba import njit
 from scipy.integrate import DOP853, RK45
 from scipy.integrate._ivp import dop853_coefficients as dop
 from scipy.integrate._ivp.rk import MAX_FACTOR, MIN_FACTOR, SAFETY
 
 from .control import SINGULAR, Controller, Output, field_into
-from .model import NQ
+from .model import NQ, NU, BipedModel
 
 N_STAGES = dop.N_STAGES
 # Row s (1..11) combines stages 0..s-1 into stage s's state; row 12 (the weights B) gives
@@ -65,9 +71,16 @@ def closed_loop_stage(s, K, ys, y, h, D, H, coef, shape, kp, kd, cost, rtol, ato
     K[j] and 0.0 returned; at s = 12, ``ys`` is the step's solution and the result is
     scipy's error norm of the step (< 1: accepted). -1.0: the decoupling matrix was
     singular at ``ys``."""
-    n = ys.shape[0]
     if s > 0 and not field_into(K[s], ys, D, H, coef, shape, kp, kd, cost):
         return -1.0
+    return dop853_tail(s, K, ys, y, h, rtol, atol)
+
+
+@njit(cache=True)
+def dop853_tail(s, K, ys, y, h, rtol, atol):
+    """With K[s] known: for s < 12 stage s+1's state into ``ys`` (0.0 returned); at s = 12
+    scipy's error norm of the step (``ys`` is then the step's solution)."""
+    n = ys.shape[0]
     if s < N_STAGES:
         next_stage_state(K, s, TABLEAU[s + 1], y, h, ys)
         return 0.0
@@ -84,6 +97,37 @@ def closed_loop_stage(s, K, ys, y, h, D, H, coef, shape, kp, kd, cost, rtol, ato
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * n)
+
+
+@njit(cache=True)
+def controller_torque(tau, scratch, x, D, H, coef, shape, kp, kd):
+    """tau = B u with u of eq. (11)/(22) at the state x, from the design model's D and H:
+    the torque the controller commands. False if its decoupling matrix is singular."""
+    if not field_into(scratch, x, D, H, coef, shape, kp, kd, False):
+        return False
+    tau[0] = tau[1] = 0.0
+    for j in range(NU):                 # u = (D ddq + H)[2:], eq. (1) with B = [0; I]
+        u = H[2 + j]
+        for k in range(NQ):
+            u += D[2 + j, k] * scratch[NQ + k]
+        tau[2 + j] = u
+    return True
+
+
+@njit(cache=True)
+def plant_field_stage(s, K, ys, y, h, ddq, tau, cost, rtol, atol):
+    """Stage s of a DOP853 step on a plant other than the design model: K[s] = (dq, the
+    plant's ddq under tau, and ||u||^2 with ``cost``); then as ``dop853_tail``."""
+    if s > 0:
+        for i in range(NQ):
+            K[s, i] = ys[NQ + i]
+            K[s, NQ + i] = ddq[i]
+        if cost:
+            uu = 0.0
+            for j in range(2, NQ):
+                uu += tau[j] * tau[j]
+            K[s, 2 * NQ] = uu
+    return dop853_tail(s, K, ys, y, h, rtol, atol)
 
 
 @njit(cache=True)
@@ -116,12 +160,14 @@ class ClosedLoopDOP853(DOP853):
     the state has a 17th entry, the running cost of eq. 10). ``fun`` is the same closed loop
     as a Python callable: scipy's first step and dense output evaluate it.
 
+    ``plant``: the plant's own model, when it is not the controller's (model error): the
+    controller's torque then acts on the plant's dynamics.
+
     ``fused_evals`` counts the right-hand sides evaluated in the compiled stages;
-    ``terms_at_y()`` gives (D, H, dy/dt) at the current state while Pinocchio's buffers
-    still hold them."""
+    ``load_at_y()`` gives (u, ddq) at the current state when the last stage computed them."""
 
     def __init__(self, fun, y0, t_bound, rtol, atol, controller: Controller, output: Output,
-                 cost: bool = False):
+                 cost: bool = False, plant: BipedModel | None = None):
         self._fresh = False
 
         def python_fun(t, y):
@@ -135,13 +181,41 @@ class ClosedLoopDOP853(DOP853):
                       bool(cost), float(self.rtol), float(self.atol))
         self._D, self._H = np.zeros((NQ, NQ)), np.zeros(NQ)     # until the first stage
         self.fused_evals = 0
+        self._plant = plant
+        if plant is not None:
+            self._tau, self._scratch = np.zeros(NQ), np.empty(2 * NQ)
+            self._ctrl_args = (output.coefficients, output.shape, controller.kp, controller.kd)
+            self._rk_step = self._plant_rk_step
 
-    def terms_at_y(self):
-        """(D, H, dy/dt) at ``self.y`` if the last right-hand side was evaluated there (the
-        step's last stage is its end point), else None."""
+    def load_at_y(self):
+        """(u, ddq) at ``self.y`` if the last right-hand side was evaluated there (the step's
+        last stage is its end point), else None."""
         if not self._fresh:
             return None
-        return self._D, self._H, self.f
+        ddq = self.f[NQ:2 * NQ]
+        if self._plant is not None:
+            return self._tau[2:].copy(), ddq.copy()
+        return self._D[2:] @ ddq + self._H[2:], ddq
+
+    def _plant_rk_step(self, t, y, h):
+        """One DOP853 step of the controller's torque on the plant's own dynamics."""
+        K, ys, q, dq, dynamics = self.K, self._ys, self._q, self._dq, self._dynamics
+        tau, scratch, args = self._tau, self._scratch, self._ctrl_args
+        ss, data = self._plant.ss, self._plant.ss_data
+        cost, rtol, atol = self._args[4:7]
+        K[0] = self.f
+        plant_field_stage(0, K, ys, y, h, scratch, tau, cost, rtol, atol)
+        for s in range(1, N_STAGES + 1):
+            D, H = dynamics(q, dq)
+            if not controller_torque(tau, scratch, ys[:2 * NQ], D, H, *args):
+                self.fused_evals += s
+                self._fresh = False
+                raise np.linalg.LinAlgError(SINGULAR)
+            err = plant_field_stage(s, K, ys, y, h, pin.aba(ss, data, q, dq, tau), tau, cost,
+                                    rtol, atol)
+        self.fused_evals += N_STAGES
+        self._fresh = True
+        return ys.copy(), K[N_STAGES].copy(), err
 
     def _rk_step(self, t, y, h):
         """One DOP853 step: (y_new, f_new, error norm)."""
@@ -219,5 +293,9 @@ def compile_kernels() -> None:
         closed_loop_stage(1, K, ys, ys.copy(), 1e-3, np.eye(NQ), np.zeros(NQ),
                           np.zeros((5, 6)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0,
                           cost, 1e-9, 1e-9)
+        tau = np.zeros(NQ)
+        controller_torque(tau, np.empty(2 * NQ), ys[:2 * NQ], np.eye(NQ), np.zeros(NQ),
+                          np.zeros((5, 6)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0)
+        plant_field_stage(1, K, ys, ys.copy(), 1e-3, np.zeros(NQ), tau, cost, 1e-9, 1e-9)
     K = np.zeros((RK45_STAGES + 1, 2 * NQ))
     plant_stage(1, K, np.zeros(2 * NQ), np.zeros(2 * NQ), 1e-3, np.zeros(NQ), 1e-9, 1e-9)

@@ -10,7 +10,7 @@ entry says whether it is ``published`` or ``designed``; computed values sit unde
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from .errors import ConfigError, UnknownGaitError
 from .model import NU, NX
 from .modes import SimMode
 from .params import number_field
-from .paths import DEFAULT_LIBRARY_FILE, read_yaml
+from .paths import DEFAULT_LIBRARY_FILE, in_package_data, output_file, read_yaml
 from .serialize import plain
 
 FORMAT = "biped-gait-library"
@@ -48,6 +48,14 @@ class Gait:
     closed_loop_eigenvalues: dict[str, list] = field(default_factory=dict)
     design: dict = field(default_factory=dict)
     sampled: dict = field(default_factory=dict)   # {control_rate, fixed_point, residual, ...}
+    # An engine's own orbit and gains (``engine_gains``): engine -> {control_rate,
+    # fixed_point, residual, gains, eigenvalues, ...}
+    engines: dict[str, dict] = field(default_factory=dict)
+
+    def engine_entry(self, engine: str, control_rate: float) -> dict | None:
+        """The engine's own orbit and gains at this control rate, if the library has them."""
+        e = self.engines.get(str(engine))
+        return e if e and abs(e["control_rate"] - control_rate) < 1e-9 else None
 
 
 @dataclass
@@ -86,16 +94,54 @@ class GaitLibrary:
         return self.transitions.get((source, target))
 
     def names(self) -> list[str]:
-        return list(self.gaits)
+        """The gaits' names, by step length (shortest first)."""
+        return sorted(self.gaits, key=lambda n: (self.gaits[n].step_length, n))
 
-    def references(self, mode: str, control_rate: float) -> dict[str, np.ndarray]:
+    def remove_gait(self, name: str) -> None:
+        """Remove a gait and every transition to or from it."""
+        self.gait(name)
+        del self.gaits[name]
+        self.transitions = {k: t for k, t in self.transitions.items() if name not in k}
+
+    def set_transition(self, tr: "TransitionParams") -> None:
+        """Add (or replace) the transition ``tr.source`` -> ``tr.target``."""
+        self.transition(tr.source, tr.target)
+        self.transitions[(tr.source, tr.target)] = tr
+
+    def neighbour_pairs(self) -> list[tuple[str, str]]:
+        """Every ordered pair of gaits adjacent in step length."""
+        order = self.names()
+        return [p for a, b in zip(order, order[1:]) for p in ((a, b), (b, a))]
+
+    def references(self, mode: str, control_rate: float,
+                   engine: str = "rigid") -> dict[str, np.ndarray]:
         """The state each gait's walk converges to in a simulation mode (the reference of
         dx in eq. 15): x* in continuous time, the stored fixed point of the sampled loop in
-        the sampled mode at its control rate (gaits without one for that rate: x*)."""
+        the sampled mode at its control rate (gaits without one for that rate: x*), and an
+        engine's own orbit where the library holds one for it."""
         if mode != SimMode.SAMPLED:
             return {n: g.x_star for n, g in self.gaits.items()}
-        return {n: (g.sampled["fixed_point"] if g.sampled and abs(
+        out = {}
+        for n, g in self.gaits.items():
+            own = g.engine_entry(engine, control_rate)
+            out[n] = own["fixed_point"] if own else (
+                g.sampled["fixed_point"] if g.sampled and abs(
                     g.sampled["control_rate"] - control_rate) < 1e-9 else g.x_star)
+        return out
+
+    def for_engine(self, engine: str, control_rate: float) -> "GaitLibrary":
+        """This library with each gait's gains those of ``engine``'s own step map where it
+        holds them (the rest keep the design model's)."""
+        gaits = {}
+        for n, g in self.gaits.items():
+            own = g.engine_entry(engine, control_rate)
+            gaits[n] = replace(g, gains=own["gains"]) if own else g
+        return GaitLibrary(gaits, self.transitions, self.notes, self.path)
+
+    def gains_source(self, engine: str, control_rate: float) -> dict[str, str]:
+        """Whose gains each gait walks with on ``engine``: the engine's own or the design
+        model's ("rigid")."""
+        return {n: str(engine) if g.engine_entry(engine, control_rate) else "rigid"
                 for n, g in self.gaits.items()}
 
 
@@ -156,6 +202,17 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
     if source == "published":
         _vector(_require(published, "x_minus", f"{where}.published"), NX,
                 f"{where}.published.x_minus")
+    engines = {}
+    for ename, e in (comp.get("engines") or {}).items():
+        ew = f"{cw}.engines.{ename}"
+        if not isinstance(e, dict):
+            raise ConfigError(f"{ew}: expected a mapping")
+        e = dict(e)
+        e["fixed_point"] = _vector(_require(e, "fixed_point", ew), NX, f"{ew}.fixed_point")
+        e["control_rate"] = number_field(e, "control_rate", ew)
+        e["gains"] = {str(k): _matrix(K, (NU, NX), f"{ew}.gains.{k}")
+                      for k, K in (_require(e, "gains", ew) or {}).items()}
+        engines[str(ename)] = e
     return Gait(
         name=name, source=source,
         x_star=_vector(_require(comp, "x_star", cw), NX, f"{cw}.x_star"),
@@ -171,6 +228,7 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
         closed_loop_eigenvalues=dict(comp.get("closed_loop_eigenvalues") or {}),
         design=dict(doc.get("design") or {}),
         sampled=sampled,
+        engines=engines,
     )
 
 
@@ -239,6 +297,8 @@ def library_document(lib: GaitLibrary) -> dict:
         }
         if g.sampled:
             entry["computed"]["sampled"] = g.sampled
+        if g.engines:
+            entry["computed"]["engines"] = g.engines
         gaits[name] = entry
     transitions = [{"from": t.source, "to": t.target, "xi": t.xi, **t.info}
                    for t in lib.transitions.values()]
@@ -246,6 +306,23 @@ def library_document(lib: GaitLibrary) -> dict:
                   "counts": {"gaits": len(gaits), "transitions": len(transitions)},
                   "notes": lib.notes, "gaits": gaits, "transitions": transitions},
                  nonfinite_as_none=False)
+
+
+def output_path(out: str | None, library: str | None) -> Path:
+    """Where a command that changes a library writes it: ``out``; else the library file it
+    read (``library``), unless that is the package's shipped data; else
+    ``gait_library.yaml`` in the working folder (never over an existing file that was not
+    read). Checked for writing before any work starts."""
+    if out:
+        p = Path(out)
+    elif library and not in_package_data(library):
+        p = Path(library)
+    else:
+        p = Path.cwd() / "gait_library.yaml"
+        if p.exists():
+            raise ConfigError(f"{p} exists and was not read: pass --library {p.name} to add "
+                              f"to it, or --out to name another file")
+    return output_file(p, "library file")
 
 
 def save_library(lib: GaitLibrary, path: str | Path) -> None:

@@ -82,12 +82,6 @@ def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
     return TransitionParams(src, dst, res.xi, res.summary())
 
 
-def neighbour_pairs(lib: GaitLibrary) -> list[tuple[str, str]]:
-    """Every ordered pair of gaits adjacent in step length."""
-    order = sorted(lib.gaits, key=lambda n: lib.gaits[n].step_length)
-    return [p for a, b in zip(order, order[1:]) for p in ((a, b), (b, a))]
-
-
 def build_library(params, spec: dict, progress=None, transitions: bool = True) -> GaitLibrary:
     """Build the gait library from a spec: published gaits (fixed point by Newton from the
     printed x^-), designed gaits (``design_gait`` from a named start, in the listed order,
@@ -124,7 +118,7 @@ def build_library(params, spec: dict, progress=None, transitions: bool = True) -
         return lib
     pairs = spec.get("transitions") or []
     if pairs == "neighbours":
-        pairs = neighbour_pairs(lib)
+        pairs = lib.neighbour_pairs()
     for src, dst in pairs:
         lib.transitions[(src, dst)] = design_transition(params, lib, src, dst, say)
     return lib

@@ -116,12 +116,13 @@ def _point(x=0.0, y=0.0, z=0.0) -> pin.SE3:
     return pin.SE3(np.eye(3), np.array([x, y, z], dtype=float))
 
 
-def _point_mass(m: float, x=0.0, y=0.0, z=0.0) -> pin.Inertia:
-    return pin.Inertia(m, np.array([x, y, z], dtype=float), np.zeros((3, 3)))
+def _add_chain(model: pin.Model, parent: int, p: RobotParams, w: float,
+               inertia: float = 0.0) -> dict[str, int]:
+    """Append the eight joints q1..q8 and the five point masses (each with the rotational
+    inertia ``inertia`` I, 0 for true point masses); returns joint ids."""
+    def _point_mass(m: float, x=0.0, y=0.0, z=0.0) -> pin.Inertia:
+        return pin.Inertia(m, np.array([x, y, z], dtype=float), inertia * np.eye(3))
 
-
-def _add_chain(model: pin.Model, parent: int, p: RobotParams, w: float) -> dict[str, int]:
-    """Append the eight joints q1..q8 and the five point masses; returns joint ids."""
     neg_y = np.array([0.0, -1.0, 0.0])
     neg_x = np.array([-1.0, 0.0, 0.0])
     j = {}
@@ -172,9 +173,11 @@ class BipedModel:
     """Pinocchio models of the single-support phase and of the extended impact model.
 
     Instances hold Pinocchio ``Data`` scratch buffers: use one per thread or process.
+    ``point_inertia`` gives every point mass that rotational inertia (MuJoCo's conformance
+    check, ``mjcf``); the model's masses have none.
     """
 
-    def __init__(self, params: RobotParams, mirrored: bool = False):
+    def __init__(self, params: RobotParams, mirrored: bool = False, point_inertia: float = 0.0):
         self.params = params
         self.mirrored = mirrored
         w = -params.W if mirrored else params.W
@@ -182,7 +185,7 @@ class BipedModel:
 
         self.ss = pin.Model()
         self.ss.name = "biped_single_support"
-        self._j = _add_chain(self.ss, 0, params, w)
+        self._j = _add_chain(self.ss, 0, params, w, point_inertia)
         self.ss.gravity = gravity
         self.ss_data = self.ss.createData()
 
@@ -192,7 +195,7 @@ class BipedModel:
         for k, jm in enumerate((pin.JointModelPX(), pin.JointModelPY(), pin.JointModelPZ(),
                                 pin.JointModelRZ())):
             base = self.ext.addJoint(base, jm, _point(), ("x_st", "y_st", "z_st", "q0")[k])
-        self._je = _add_chain(self.ext, base, params, w)
+        self._je = _add_chain(self.ext, base, params, w, point_inertia)
         self.ext.gravity = gravity
         self.ext_data = self.ext.createData()
 

@@ -12,12 +12,27 @@ class SimMode(StrEnum):
     SAMPLED = "sampled"
 
 
+class Engine(StrEnum):
+    """What integrates the plant (``plants``): the design model, or MuJoCo."""
+
+    RIGID = "rigid"                  # the design model: Pinocchio, the rigid impact map
+    MUJOCO = "mujoco"                # a free-floating robot on MuJoCo's soft contact
+    MUJOCO_PINNED = "mujoco-pinned"  # MuJoCo's dynamics on the model's own tree, rigid impact
+
+
 class StepMode(StrEnum):
     """Which output a step walks under."""
 
     EVENT = "event"              # event-based output of eq. (12) with beta_k
     TRANSITION = "transition"    # transition output of eq. (23) with xi
     NOMINAL = "nominal"          # the gait's own h_d of eq. (8) (naive-switch baseline)
+
+
+class Convergence(StrEnum):
+    """What a walk converges to: the gait's known orbit, or an orbit of the plant's own."""
+
+    REFERENCE = "reference"      # ||x_k - x_ref|| below the tolerance: the design model's orbit
+    STEP = "step-to-step"        # ||x_k - x_{k-1}|| below it: the plant's own orbit, if any
 
 
 class Phase(StrEnum):

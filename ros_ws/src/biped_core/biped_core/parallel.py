@@ -44,11 +44,11 @@ _executor: ContextVar[Executor | None] = ContextVar("biped_executor", default=No
 _quiet: ContextVar[bool] = ContextVar("biped_quiet", default=False)
 
 
-@lru_cache(maxsize=4)
-def simulator(params):
-    """The worker's Simulator for a parameter set (built once per process)."""
+@lru_cache(maxsize=8)
+def simulator(params, plant=None):
+    """The worker's Simulator for a parameter set and plant (built once per process)."""
     from .hybrid import Simulator
-    return Simulator.from_params(params)
+    return Simulator.from_params(params, plant)
 
 
 def set_quiet(quiet: bool) -> None:
@@ -174,12 +174,15 @@ def parse_cluster(spec: str | None) -> tuple[str, Any]:
 
 
 @contextmanager
-def cluster(spec: str | None, timeout: float = 30.0):
-    """Run every ``pmap`` inside the block on the executor ``spec`` names."""
+def cluster(spec: str | None, timeout: float = 30.0, announce=None):
+    """Run every ``pmap`` inside the block on the executor ``spec`` names; ``announce`` says
+    at once what a connection to a scheduler waits for, and how long at most."""
     kind, arg = parse_cluster(spec)
     if kind == "local":
         yield None
         return
+    if kind == "dask" and announce is not None:
+        announce(f"connecting to the Dask scheduler {arg} (giving up after {timeout:g} s)")
     import logging
 
     from dask.distributed import Client, LocalCluster

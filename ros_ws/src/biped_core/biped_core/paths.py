@@ -38,11 +38,15 @@ def output_dir(path: str | Path, what: str = "output folder") -> Path:
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the {what} {p}: {exc.strerror or exc}") from None
+    try:
         probe = p / f".write-test-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as exc:
-        raise ConfigError(f"cannot write the {what} {p}: {exc.strerror or exc}") from None
+        raise ConfigError(f"cannot write into the {what} {p}: creating a file there fails "
+                          f"({exc.strerror or exc})") from None
     return p
 
 

@@ -89,6 +89,22 @@ def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:
     return rows
 
 
+def outcome_line(summary: dict) -> str:
+    """How the run ended, in one line: its end, a fall, a broken constraint or a fault."""
+    status, reason = summary["final_status"], summary["final_reason"]
+    if summary["falls"]:
+        return f"the run FELL: {summary['falls'][0]}"
+    broken = summary["violations"] or summary["violations_reported"]
+    if broken:
+        return f"the run broke a physical constraint: {broken[0]} (NOT physically valid)"
+    if status not in ("STEP_LIMIT", "PAUSED", "RUNNING", None):
+        return f"the run ended {status}: {reason}"
+    conv = summary["converged_at_step"]
+    tail = f"; converged at step {conv}" if conv else ""
+    end = f"ended {status}" if status else "has no status in the log (stopped early)"
+    return f"the run {end} after {summary['steps']} steps, every step physically valid{tail}"
+
+
 def format_table(rows: list[dict]) -> str:
     lines = ["| step | gait | mode | gain index | ‖δx‖ after the step (to gait) | "
              "peak torque [N m] | physically valid |", "|---:|---|---|---:|---:|---:|---|"]

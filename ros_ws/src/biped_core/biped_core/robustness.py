@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import constraints as C
 from .experiments import walk_setup
 from .library import GaitLibrary
 from .model import NX
@@ -32,21 +31,46 @@ def directions(seed: int, sizes, samples: int, dim: int) -> list[tuple[float, np
     return out
 
 
-def _start_task(task) -> tuple[bool, int | None, str | None, str | None]:
-    """(converged and valid, steps to converge, fall, first violation) of one start."""
-    params, lib, gait, policy, steps, x0 = task
-    sim, settings, sup = walk_setup(params, lib, gait, policy, SimMode.CONTINUOUS, WALK_TOL,
-                                    None)
+def start_task(task) -> dict:
+    """One seeded start, walked: whether it converged with every step valid, its steps to
+    converge, its fall, its first violation, and the orbit it ended on (its distance to the
+    gait's reference, its last step-to-step change). ``task``: (params, library, gait,
+    policy, steps, x0, mode, conditions)."""
+    params, lib, gait, policy, steps, x0, mode, cond = task
+    sim, settings, sup = walk_setup(params, lib, gait, policy, mode, WALK_TOL, None, cond)
     res = walk(sim, sup, x0, steps, settings, stop_when_converged=True)
-    conv = first_below(res.errors(sup.reference), params.feedback.convergence_tol)
-    first = res.verdict(C.PhysicalLimits.from_params(params)).first
+    conv = first_below(res.settle_values(sup.convergence, sup.reference), sup.convergence_tol)
+    first = res.verdict(sim.spec.limits(params)).first
     violation = first[1].message(first[0]) if first else None
-    return conv is not None and res.fell is None and violation is None, conv, res.fell, violation
+    errs, changes = res.errors(sup.reference), res.changes()
+    return {"converged": conv is not None and res.fell is None and violation is None,
+            "steps": conv, "fell": res.fell, "violation": violation,
+            "orbit_distance": errs[-1] if errs else None,
+            "final_step_change": changes[-1] if changes else None}
+
+
+def tally(results: list[dict]) -> dict:
+    """The counts of a set of starts: converged (every step valid), fell, broke a constraint
+    without falling, walked every step validly without converging."""
+    ok = [r for r in results if r["converged"]]
+    falls = sum(1 for r in results if r["fell"])
+    broke = sum(1 for r in results if r["violation"] and not r["fell"])
+    failures = [r["fell"] or r["violation"] for r in results if r["fell"] or r["violation"]]
+    return {"fraction_converged": len(ok) / len(results), "converged": len(ok),
+            "samples": len(results), "falls": falls, "constraint_violations": broke,
+            "unconverged": len(results) - len(ok) - falls - broke,
+            "median_steps_to_converge": float(np.median([r["steps"] for r in ok]))
+            if ok else None,
+            "median_orbit_distance": float(np.median([r["orbit_distance"] for r in ok]))
+            if ok else None,
+            "first_violations": [r["violation"] for r in results if r["violation"]][:3],
+            "first_failure": failures[0] if failures else None}
 
 
 def robustness_maps(params, lib: GaitLibrary, gaits: list[str], policies: list[str],
                     sizes=ROBUSTNESS_SIZES, samples: int = 24, seed: int = 1, steps: int = 30,
-                    all_velocities: bool = False) -> list[dict]:
+                    all_velocities: bool = False, mode: SimMode = SimMode.CONTINUOUS,
+                    cond=None) -> list[dict]:
     """One map per (gait, policy): for each size s, ``samples`` seeded random directions d
     in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1), walk up
     to ``steps`` steps, and count the starts that converge (the convergence tolerance of
@@ -61,23 +85,15 @@ def robustness_maps(params, lib: GaitLibrary, gaits: list[str], policies: list[s
             for s, d in starts:
                 x0 = g.x_star.copy()
                 x0[NX - dim:] += s * d
-                tasks.append((params, sub, gait, policy, steps, x0))
+                tasks.append((params, sub, gait, policy, steps, x0, mode, cond))
                 owners.append((gait, policy, s))
-    results = pmap(_start_task, tasks, desc="robustness")
+    results = pmap(start_task, tasks, desc="robustness")
     maps = []
     for gait in gaits:
         for policy in policies:
-            per_size = []
-            for s in sizes:
-                rs = [r for r, o in zip(results, owners) if o == (gait, policy, float(s))]
-                ok = [r for r in rs if r[0]]
-                per_size.append({
-                    "size": s, "fraction_converged": len(ok) / len(rs), "converged": len(ok),
-                    "samples": len(rs), "falls": sum(1 for r in rs if r[2]),
-                    "constraint_violations": sum(1 for r in rs if r[3] and not r[2]),
-                    "median_steps_to_converge": float(np.median([r[1] for r in ok]))
-                    if ok else None,
-                    "first_violations": [r[3] for r in rs if r[3]][:3]})
+            per_size = [{"size": s, **tally([r for r, o in zip(results, owners)
+                                             if o == (gait, policy, float(s))])}
+                        for s in sizes]
             maps.append({"gait": gait, "policy": policy, "seed": seed, "steps": steps,
                          "perturbed": "dq1..dq8" if all_velocities else "dq3..dq8",
                          "sizes": list(sizes),
@@ -88,10 +104,11 @@ def robustness_maps(params, lib: GaitLibrary, gaits: list[str], policies: list[s
 
 def robustness_map(params, lib: GaitLibrary, gait: str, policy: str = "adaptive",
                    sizes=ROBUSTNESS_SIZES, samples: int = 24, seed: int = 1,
-                   steps: int = 30, all_velocities: bool = False) -> dict:
+                   steps: int = 30, all_velocities: bool = False, mode=SimMode.CONTINUOUS,
+                   cond=None) -> dict:
     """The map of one gait under one policy (``robustness_maps``)."""
     return robustness_maps(params, lib, [gait], [policy], sizes, samples, seed, steps,
-                           all_velocities)[0]
+                           all_velocities, mode, cond)[0]
 
 
 def plot_robustness(maps: list[dict], path, tol: float) -> None:

@@ -32,13 +32,19 @@ class GainScheduler:
     n_{k+1} = m and beta_{k+1} = -K_{n_{k+1}} dx_k. "||x_k|| < ||x_{k-1}||" is read as the
     error norms. The index starts at n_1 = 1, never decreases and never exceeds the number
     of gains. ``epsilon`` is the parameter file's ``feedback.algorithm_epsilon``.
+
+    A dead band: once ||dx_k|| is below ``dead_band`` (the walk's convergence tolerance) the
+    gain is kept. There the comparison ||dx_k|| < ||dx_{k-1}|| compares rounding noise
+    (||dx|| ~ 1e-14 on an unperturbed walk) and would climb to K4 for no reason.
     """
 
-    def __init__(self, gains: dict[str, np.ndarray], policy: str, epsilon: float):
+    def __init__(self, gains: dict[str, np.ndarray], policy: str, epsilon: float,
+                 dead_band: float = 0.0):
         self.gains = gains
         self.names = list(gains)
         self.policy = check_policy(policy, self.names)
         self.epsilon = float(epsilon)
+        self.dead_band = float(dead_band)
         self.index = self.names.index(policy) + 1 if policy in self.names else 1
         self.last_error: float | None = None
 
@@ -55,7 +61,7 @@ class GainScheduler:
         if self.policy == NO_FEEDBACK:
             self.last_error = err
             return np.zeros(NU), 0
-        if self.policy == ADAPTIVE and self.last_error is not None:
+        if self.policy == ADAPTIVE and self.last_error is not None and err >= self.dead_band:
             m = self.index
             while m < len(self.names):
                 cand = -self.gain(m + 1) @ dx

@@ -31,7 +31,7 @@ from .errors import BipedError
 from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NU, NX, as_state
-from .modes import Baseline, Phase, StepMode
+from .modes import Baseline, Convergence, Phase, StepMode
 from .records import StepRecord
 from .scheduler import NO_FEEDBACK, GainScheduler, check_policy
 from .settings import StepSettings
@@ -75,11 +75,15 @@ class GaitSupervisor:
     ``references`` maps each gait to the state its walk converges to, the reference of dx
     in eq. (15): x* in continuous time; the sampled loop has nearby fixed points of its
     own (``GaitLibrary.references``). The desired final state of the outputs is always the
-    gait's x*."""
+    gait's x*. ``convergence`` says what the walk converges to: its reference (the design
+    model's orbit), or, on a plant with an orbit of its own (model error, a delay, MuJoCo),
+    whatever orbit it settles on: the step-to-step change below the tolerance. A hop of a
+    transition waits for convergence in the same sense."""
 
     def __init__(self, library: GaitLibrary, gait: str, policy: str, epsilon: float,
                  convergence_tol: float, references: dict[str, np.ndarray] | None = None,
-                 hop_tolerance: float | None = None):
+                 hop_tolerance: float | None = None,
+                 convergence: Convergence = Convergence.REFERENCE):
         self.library = library
         self.gait = library.gait(gait).name
         self.policy = policy
@@ -95,18 +99,24 @@ class GaitSupervisor:
         self.next_step = 1
         self.first_transition_step = -1
         self.last_error = float("nan")
+        self.last_change = float("inf")         # ||x_{k-1} - x_{k-2}||: inf at a walk's start
+        self.convergence = Convergence(convergence)
+        self._x_last: np.ndarray | None = None
         self.last_mode = StepMode.EVENT
         self.converged = False
 
     @classmethod
     def from_params(cls, params, library: GaitLibrary, gait: str, policy: str,
                     references: dict[str, np.ndarray] | None = None,
-                    hop_tolerance: float | None = None) -> "GaitSupervisor":
+                    hop_tolerance: float | None = None,
+                    convergence: Convergence = Convergence.REFERENCE,
+                    noisy: bool = False) -> "GaitSupervisor":
         """A supervisor with Algorithm 1's epsilon and the convergence tolerance of the
-        parameter file."""
+        parameter file (``settle_tol`` for a walk whose states are measured with noise)."""
         fb = params.feedback
-        return cls(library, gait, policy, fb.algorithm_epsilon, fb.convergence_tol,
-                   references, hop_tolerance)
+        tol = fb.settle_tol if noisy else fb.convergence_tol
+        return cls(library, gait, policy, fb.algorithm_epsilon, tol, references,
+                   hop_tolerance, Convergence.STEP if noisy else convergence)
 
     # ---- helpers ----------------------------------------------------------------------
     def reference(self, gait: str) -> np.ndarray:
@@ -124,7 +134,7 @@ class GaitSupervisor:
             raise BipedError(f"gait {gait!r} has no gains in the library; run "
                              f"`biped library build`")
         check_policy(policy, list(g.gains))
-        return GainScheduler(g.gains, policy, self.epsilon)
+        return GainScheduler(g.gains, policy, self.epsilon, self.convergence_tol)
 
     def set_policy(self, policy: str) -> None:
         """Switch between ``adaptive``, a fixed ``K_m`` and ``none`` (takes effect next step)."""
@@ -198,8 +208,12 @@ class GaitSupervisor:
         dx = x_prev - self.reference(self.gait)
         err = float(np.linalg.norm(dx))
         self.last_error = err
-        self.converged = err < self.convergence_tol
-        if self.hops and err < self.hop_tolerance:
+        if self._x_last is not None:
+            self.last_change = float(np.linalg.norm(x_prev - self._x_last))
+        self._x_last = x_prev
+        settle = err if self.convergence == Convergence.REFERENCE else self.last_change
+        self.converged = settle < self.convergence_tol
+        if self.hops and settle < self.hop_tolerance:
             plan = self._hop_plan(k, x_prev)
         else:
             if self.phase == Phase.CONVERGING and not self.hops and self.converged:
@@ -238,7 +252,7 @@ class GaitSupervisor:
         return {"gait": self.gait, "target": self.target or self.gait, "phase": self.phase,
                 "gain_index": self.scheduler.index if self.policy != NO_FEEDBACK else 0,
                 "error_norm": self.last_error, "converged": self.converged,
-                "mode": self.last_mode,
+                "step_change": self.last_change, "mode": self.last_mode,
                 "policy": self.policy, "hops": list(self.hops)}
 
 
@@ -246,6 +260,24 @@ class GaitSupervisor:
 def first_below(values, tol: float, start: int = 1) -> int | None:
     """The index (counted from ``start``) of the first value below ``tol``, or None."""
     return next((k for k, v in enumerate(values, start) if v < tol), None)
+
+
+def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:
+    """||x_k - x_{k-1}|| after each step k (x_0 the initial state)."""
+    prev, out = x0, []
+    for x in x_minus:
+        out.append(float(np.linalg.norm(x - prev)))
+        prev = x
+    return out
+
+
+def result_converged(supervisor: GaitSupervisor, x: np.ndarray, records) -> bool:
+    """Whether the walk has converged after its last step, in the supervisor's sense."""
+    if supervisor.convergence == Convergence.REFERENCE:
+        return np.linalg.norm(x - supervisor.reference(supervisor.gait)) < \
+            supervisor.convergence_tol
+    return len(records) > 1 and np.linalg.norm(records[-1].x_minus - records[-2].x_minus) < \
+        supervisor.convergence_tol
 
 
 @dataclass
@@ -264,6 +296,17 @@ class WalkResult:
         """Which steps broke which physical constraint."""
         return C.Verdict([rec.violations(limits) for rec in self.steps])
 
+    def changes(self) -> list[float]:
+        """||x_k - x_{k-1}|| after each step (x_0 the initial state)."""
+        return step_changes(self.x0, [s.x_minus for s in self.steps])
+
+    def settle_values(self, convergence: Convergence, reference_of) -> list[float]:
+        """After each step, what convergence is judged by: the distance to the reference of
+        the gait aimed at, or the step-to-step change."""
+        if convergence == Convergence.REFERENCE:
+            return self.errors(reference_of)
+        return self.changes()
+
 
 def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
          settings: StepSettings, requests: dict[int, tuple] | None = None,
@@ -279,16 +322,16 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
     are integrated with these settings instead (a denser record, say).
     """
     x = as_state(x0_minus, "initial state", NX)
-    x_plus = sim.model.impact_map(x)
+    x_plus = sim.start(x, first[1] if first is not None and first[0] > 0 else settings).x_plus
     records: list[StepRecord] = []
     plans: list[StepPlan] = []
     fell = None
     requests = dict(requests or {})
     for k in range(0, steps + 1):
         if k > 0:
-            plan = supervisor.plan_step(x)
+            plan = supervisor.plan_step(sim.sensor.measure(x))
             st = first[1] if first is not None and k <= first[0] else settings
-            rec = sim.simulate_step(x_plus, plan.output(x_plus), st)
+            rec, _ = sim.walk_step(x_plus, plan.output, st)
             records.append(rec)
             plans.append(plan)
             if rec.fall:
@@ -300,7 +343,6 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
         if k in requests:
             supervisor.request_transition(*requests[k])
         if stop_when_converged and k > 0 and supervisor.phase == Phase.WALKING and \
-                np.linalg.norm(x - supervisor.reference(supervisor.gait)) < \
-                supervisor.convergence_tol:
+                result_converged(supervisor, x, records):
             break
     return WalkResult(records, plans, as_state(x0_minus, "initial state", NX), fell)

@@ -14,7 +14,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import constraints as C
 from .dlqr import FULL, READINGS, REDUCED, dlqr_gains
 from .errors import InputError
 from .experiments import perturbed_state, walk_setup
@@ -70,18 +69,20 @@ def gait_with_gains(params, lib: GaitLibrary, gait: str, reading: str) -> GaitLi
 
 
 def _walk_task(task) -> dict:
-    params, lib, gait, policy, x0, steps, window, nom = task
-    sim, settings, sup = walk_setup(params, lib, gait, policy, SimMode.CONTINUOUS, WALK_TOL,
-                                    None)
-    settings = replace(settings, cost=True)
-    res = walk(sim, sup, x0, steps, settings,
-               first=(window, replace(settings, record_dt=RECORD_DT)))
+    params, lib, gait, policy, x0, steps, window, nom, mode, cond = task
+    sim, settings, sup = walk_setup(params, lib, gait, policy, mode, WALK_TOL, None, cond)
+    if mode == SimMode.CONTINUOUS:
+        settings = replace(settings, cost=True)
+        first = (window, replace(settings, record_dt=RECORD_DT))
+    else:
+        first = None                                # every tick is recorded
+    res = walk(sim, sup, x0, steps, settings, first=first)
     head = res.steps[:window]
-    effort = float(sum(r.torque_integral for r in head))
+    effort = float(sum(r.effort for r in head))
     dev = max((float(np.max(np.abs(r.u - nom.torque_at(r.x[:, :NQ] @ PHASE_ROW))))
                for r in head), default=float("nan"))
-    verdict = res.verdict(C.PhysicalLimits.from_params(params))
-    conv = first_below(res.errors(sup.reference), params.feedback.convergence_tol)
+    verdict = res.verdict(sim.spec.limits(params))
+    conv = first_below(res.settle_values(sup.convergence, sup.reference), sup.convergence_tol)
     return {"steps_to_converge": conv if verdict.valid and res.fell is None else None,
             "effort": effort if len(head) == window else None,
             "excess_effort": effort - window * nom.effort if len(head) == window else None,
@@ -109,7 +110,8 @@ def starts(x_ref: np.ndarray, size: float, samples: int, seed: int) -> list[tupl
 
 def tradeoff(params, lib: GaitLibrary, gait: str, sizes=DEFAULT_SIZES, samples: int = 0,
              seed: int = 1, reading: str = REDUCED, policies=None, steps: int | None = None,
-             window: int | None = None, epsilons=None) -> dict:
+             window: int | None = None, epsilons=None, cond=None,
+             mode: SimMode = SimMode.CONTINUOUS) -> dict:
     """One row per policy, size and start direction: steps to converge, effort, excess
     effort, peak torque, peak deviation, beta per step, physical validity. With
     ``epsilons`` the adaptive policy is walked once per value of Algorithm 1's epsilon
@@ -130,11 +132,13 @@ def tradeoff(params, lib: GaitLibrary, gait: str, sizes=DEFAULT_SIZES, samples: 
             for policy, eps in variants:
                 p = params if eps is None else replace(
                     params, feedback=replace(params.feedback, algorithm_epsilon=eps))
-                tasks.append((p, sub, gait, policy, x0, steps, window, nom))
+                tasks.append((p, sub, gait, policy, x0, steps, window, nom, mode, cond))
                 keys.append({"policy": policy, "size": float(size), "direction": label,
                              **({"epsilon": eps} if eps is not None else {})})
     rows = pmap(_walk_task, tasks, desc="tradeoff")
+    from .experiments import conditions_summary
     return {"gait": gait, "dlqr": reading, "sizes": [float(s) for s in sizes],
+            **conditions_summary(params, lib, cond, mode, gait),
             "samples": samples, "seed": seed, "window_steps": window, "steps": steps,
             "nominal_effort": window * nom.effort,
             "results": [{**k, **r} for k, r in zip(keys, rows)]}

@@ -101,7 +101,7 @@ class TransitionDesign:
 # are active at the optimum.
 DESIGN_MARGIN = 0.999
 DESIGN_TOL = 1e-10
-N_MARGINS = 2 + len(C.CONSTRAINTS)      # (26), an impact at all, the physical constraints
+N_MARGINS = 2 + len(C.MODEL_CONSTRAINTS)    # (26), an impact at all, the physical constraints
 
 
 def step_limits(params, torque_bound: float) -> C.PhysicalLimits:

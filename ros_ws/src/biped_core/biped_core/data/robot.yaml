@@ -27,7 +27,13 @@ feedback:
     - {name: K3, Q: 1.0e+2, R: 1.0e-2}
     - {name: K4, Q: 1.0e+4, R: 1.0e-4}
   algorithm_epsilon: 5.0e-2   # the epsilon of Algorithm 1
-  convergence_tol: 2.0e-6     # ||x_k - x*|| below which a walk has converged (section 4)
+  convergence_tol: 2.0e-6     # ||x_k - x*|| below which a walk has converged (section 4); on a
+                              # plant whose orbit is not the design model's (model error, a torque
+                              # delay, MuJoCo) the step-to-step change ||x_k - x_{k-1}|| below it
+  settle_tol: 1.0e-3          # the step-to-step change below which a walk whose controller sees a
+                              # noisy state counts as settled on an orbit: noise keeps it above
+                              # convergence_tol, and 1e-3 is 0.5 % of the distance between gaits 1
+                              # and 2 (0.19)
 
 transition:
   delta: 1.0e-2               # the delta of eq. (26)
@@ -45,3 +51,34 @@ limits:
   torque: 60.0                # |u_i| bound accepted by the simulator [N m]
   hip_height_min: 0.30        # a stance-hip height below this is a fall [m]
   step_time_factor: 3.0       # no impact within this times the nominal step time is a fall
+
+# The MuJoCo engines (--engine mujoco | mujoco-pinned): the MJCF is generated from this file at
+# run time (biped_core/mjcf.py); the robot's geometry and masses are those above, the ground's
+# friction is limits.mu.
+mujoco:
+  point_inertia: 1.0e-12      # [kg m^2] rotational inertia of every point mass: MuJoCo needs one > 0
+                              # per body; this one moves the accelerations by 2e-7 rad/s^2
+  # mujoco-pinned: each stance a tree rooted at the stance foot (the model's own joints), the
+  # impact the rigid map; only the dynamics engine differs.
+  pinned_integrator: RK4
+  pinned_timestep: 1.0e-4     # [s] 10 substeps per control tick: x^- within 1e-6 of the rigid
+                              # engine's (RK45 at 1e-10)
+  # mujoco: a free-floating robot on MuJoCo's soft contact, its impacts resolved by MuJoCo.
+  integrator: implicitfast    # MuJoCo's choice for stiff contact; RK4 at this timestep is off by
+                              # 0.4 rad/s in x^- against 5e-5 s
+  timestep: 2.0e-4            # [s] 5 substeps per tick: x^- within 0.03 of 5e-5 s, at 5 us each
+  foot_radius: 0.002          # [m] sphere feet: a point contact that rolls 0.6 mm over a step
+  solref: [0.001, 1.0]        # [s, 1] contact time constant and damping ratio: an impact settles
+                              # in about 1 ms; stiffer contact (5e-4 s) chatters
+  solimp: [0.9, 0.95, 0.001]  # impedance at zero and full penetration, and the width [m] between
+  condim: 4                   # normal, two tangential and the torsional direction
+  torsional_friction: 0.05    # [m] a foot on the ground does not spin about the normal
+  rolling_friction: 1.0e-4    # [m]
+  impratio: 10                # friction constraints 10x stiffer than normal ones: the stance foot
+                              # creeps 5x less (the lifted map then matches the walk to 3e-3, not 1e-2)
+  touchdown_depth: 1.0e-9     # [m] touchdown is located where the swing sphere is this far inside
+                              # the ground: at exactly zero distance MuJoCo makes no contact
+  max_slip: 0.005             # [m] the stance foot's contact point slides at most this over a step
+                              # (a limit of the constraints module, measured by MuJoCo only)
+  max_stance_yaw: 0.1         # [rad] the stance foot turns at most this over a step (the model's
+                              # stance yaw q0 is constant; a foot held by friction turns ~0.02)

@@ -1,0 +1,173 @@
+"""The plant a walk runs on, when it is not the design model: which engine integrates it, its
+own robot (model error), and its actuators (a torque delay, saturation).
+
+A ``PlantSpec`` says everything in which the plant differs from the model the controller was
+designed on; ``make_plant`` builds the ``plant.TickPlant`` it describes. The controller, its
+gains, its gait and the supervisor keep the design model (the parameter file): only the
+plant, and its physical verdict (its own friction), change. ``PlantSpec()`` is the design
+model itself, and a spec whose values equal the design model's is that same plant, so that
+its walks are bit-identical to walks without a spec.
+
+Engines (``modes.Engine``):
+
+* ``rigid``: the design model's own engine (``plant.Plant``), on the plant's robot;
+* ``mujoco-pinned``: MuJoCo's dynamics on the model's own tree, the rigid impact map
+  (``mujoco_pinned.PinnedPlant``): the conformance check of the model against an engine
+  written elsewhere;
+* ``mujoco``: a free-floating robot on MuJoCo's soft contact, which resolves the impacts
+  (``mujoco_contact.ContactPlant``): the robustness question.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from . import constraints as C
+from .actuators import Actuators
+from .errors import InputError
+from .model import BipedModel
+from .modes import Engine, choice
+from .params import PLANT_KEYS, Params, load_overlay, plant_value, with_plant_values
+from .plant import Plant, TickPlant
+from .sensing import NoiseSpec
+from .settings import StepSettings
+
+MAX_DELAY_TICKS = 1000          # a second at 1 kHz
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """How the plant differs from the design model (the defaults: not at all)."""
+
+    engine: Engine = Engine.RIGID
+    values: tuple[tuple[str, float], ...] = ()     # the plant's own (name, value), PLANT_KEYS
+    delay_ticks: int = 0                           # the command of this many ticks ago acts
+    saturate: bool = False                         # clip |u_i| to limits.torque, counted
+    origin: dict = field(default_factory=dict, compare=False, hash=False)  # how it was given
+
+    def __post_init__(self):
+        object.__setattr__(self, "engine", choice(Engine, self.engine, "engine"))
+        if not (isinstance(self.delay_ticks, int) and 0 <= self.delay_ticks <= MAX_DELAY_TICKS):
+            raise InputError(f"the torque delay must be an integer in [0, {MAX_DELAY_TICKS}] "
+                             f"ticks, got {self.delay_ticks!r}")
+
+    @classmethod
+    def from_options(cls, params: Params, engine=Engine.RIGID, plant_params=None,
+                     model_error=None, delay_ticks: int = 0,
+                     saturate: bool = False) -> "PlantSpec":
+        """A spec from a plant overlay file (``plant_params``: a robot.yaml overlay), relative
+        errors {name: rel} applied on top (``model_error``), a delay and saturation. Values
+        equal to the design model's are dropped: such a plant is the design model."""
+        values: dict[str, float] = {}
+        if plant_params:
+            values.update(load_overlay(plant_params))
+        for name, rel in (model_error or {}).items():
+            values[name] = values.get(name, plant_value(params, name)) * (1.0 + rel)
+        kept = tuple((k, float(v)) for k, v in sorted(values.items(), key=lambda kv:
+                                                       PLANT_KEYS.index(kv[0]))
+                     if float(v) != plant_value(params, k))
+        origin = {"plant_params": str(plant_params) if plant_params else None,
+                  "model_error": dict(model_error or {})}
+        return cls(Engine(engine), kept, int(delay_ticks), bool(saturate), origin)
+
+    @property
+    def is_design_model(self) -> bool:
+        """The plant is the design model itself: the rigid engine on the model's robot, with
+        actuators that pass every command as it is."""
+        return self.engine == Engine.RIGID and not self.values and not self.delay_ticks \
+            and not self.saturate
+
+    @property
+    def known_orbit(self) -> bool:
+        """Whether the plant walks the design model's orbits (the library's references): the
+        rigid engine on the model's dynamics (its friction may differ: it only judges) with
+        no delay. Elsewhere a walk converges to an orbit of its own, if any."""
+        return self.engine == Engine.RIGID and not self.delay_ticks and \
+            all(k == "mu" for k, _ in self.values)
+
+    def params(self, params: Params) -> Params:
+        """The plant's own parameters: the design model's with the plant's values."""
+        return with_plant_values(params, dict(self.values)) if self.values else params
+
+    def limits(self, params: Params) -> C.PhysicalLimits:
+        """The limits of the plant's physical verdict (its own friction)."""
+        return C.PhysicalLimits.from_params(self.params(params))
+
+    def describe(self, params: Params) -> dict:
+        """What the plant is, for JSON summaries and logs: the engine, every value of the
+        plant beside the design model's, the delay and the saturation."""
+        own = dict(self.values)
+        return {"engine": str(self.engine),
+                "parameters": {k: {"plant": own.get(k, plant_value(params, k)),
+                                   "design": plant_value(params, k)} for k in PLANT_KEYS},
+                "differs": sorted(own), "torque_delay_ticks": self.delay_ticks,
+                "saturate": self.saturate, **{k: v for k, v in self.origin.items() if v}}
+
+
+def make_plant(params: Params, spec: PlantSpec, settings: StepSettings,
+               judge: bool = True) -> TickPlant:
+    """The plant ``spec`` describes, with the step settings ``settings`` and, with
+    ``judge``, the physical constraints checked at every tick (the ROS simulator's checks;
+    offline walks judge the records)."""
+    own = spec.params(params)
+    limits = spec.limits(params) if judge else None
+    actuators = Actuators(spec.delay_ticks, spec.saturate, params.limits.torque)
+    if spec.engine == Engine.RIGID:
+        return Plant(BipedModel(own.robot), settings, limits, actuators)
+    from .mujoco_contact import ContactPlant
+    from .mujoco_pinned import PinnedPlant
+    cls = PinnedPlant if spec.engine == Engine.MUJOCO_PINNED else ContactPlant
+    return cls(own, settings, limits, actuators)
+
+
+def with_engine(spec: PlantSpec | None, engine) -> PlantSpec:
+    """``spec`` (or the design model) on another engine."""
+    return replace(spec or PlantSpec(), engine=choice(Engine, engine, "engine"))
+
+
+GAINS = ("own", "rigid")
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """Everything a walk runs on and sees that is not the design model: its plant, the noise
+    on what the controller and the supervisor measure, and which gains an engine with an
+    orbit of its own walks with (``own``: the library's for that engine, if it holds them;
+    ``rigid``: the design model's)."""
+
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    gains: str = "own"
+    step_to_step: bool = False      # judge convergence by the step-to-step change even where
+                                    # the orbit is known (a sweep judges all points alike)
+
+    def __post_init__(self):
+        if self.gains not in GAINS:
+            raise InputError(f"unknown gains {self.gains!r}; expected one of {', '.join(GAINS)}")
+
+    @property
+    def nominal(self) -> bool:
+        """The design model itself, measured exactly."""
+        return self.plant.is_design_model and not self.noise.active
+
+    @property
+    def known_orbit(self) -> bool:
+        """A walk converges to the library's reference (else: the step-to-step change)."""
+        return self.plant.known_orbit and not self.step_to_step
+
+    def describe(self, params: Params) -> dict:
+        return {**self.plant.describe(params),
+                "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
+                          "seed": self.noise.seed},
+                "gains": self.gains}
+
+
+def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
+               delay_ticks: int = 0, saturate: bool = False, noise=(0.0, 0.0),
+               noise_seed: int = 0, gains: str = "own") -> Conditions:
+    """``Conditions`` from the options of a command (``--engine``, ``--plant-params``,
+    ``--model-error NAME=REL ...``, ``--delay-ticks``, ``--saturate``, ``--noise ANGLE RATE``,
+    ``--noise-seed``, ``--gains``)."""
+    from .params import parse_model_error
+    spec = PlantSpec.from_options(params, engine, plant_params, parse_model_error(model_error),
+                                  delay_ticks, saturate)
+    return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains)
