@@ -2,7 +2,7 @@
 process a test starts is stopped when the test ends."""
 from __future__ import annotations
 
-import itertools
+import atexit
 import os
 import subprocess
 import sys
@@ -12,33 +12,43 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "ros_ws" / "src" / "biped_bringup" / "config" / "demo_scenario.yaml"
-_domains = itertools.count(0)
+_held: list = []
 
 
 def fresh_domain() -> int:
-    """A ROS domain id of this test run only (the session's base, then the next ids), in a
-    range of this pytest worker's own (gw0: 100..164, gw1: 165..229)."""
-    base = int(os.environ["ROS_DOMAIN_ID"])
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
-    index = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
-    count = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
-    span = 130 // count
-    return 100 + (index % count) * span + (base * 7 + next(_domains)) % span
+    """A ROS domain of this test only: claimed as every launcher claims one
+    (``biped_bringup.tools.domains``), and held until the test session ends."""
+    from biped_bringup.tools.domains import claim
+    lock = claim(None)
+    _held.append(lock)
+    return lock.domain
 
 
-def env_for(domain: int) -> dict:
+@atexit.register
+def _release_domains() -> None:
+    for lock in _held:
+        lock.release()
+
+
+def env_for(domain: int | None) -> dict:
+    """The environment of a child on ``domain``; with None, on no domain of this shell: a
+    launcher then claims a free one itself."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
+    env.pop("ROS_DOMAIN_ID", None)
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    else:
+        env["BIPED_QUIET_DOMAIN"] = "1"
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return env
 
 
-def launch(out: Path, scenario: Path = DEMO, domain: int | None = None, extra=(),
+def launch(out: Path, scenario: Path = DEMO, extra=(),
            timeout: float = 300) -> subprocess.CompletedProcess:
-    domain = fresh_domain() if domain is None else domain
+    """``biped-ros launch`` of ``scenario``, on a domain the launcher claims."""
     return subprocess.run(["biped-ros", "launch", "--scenario", str(scenario), "--out", str(out),
-                           "--domain-id", str(domain), *extra], env=env_for(domain),
-                          capture_output=True, text=True, timeout=timeout)
+                           *extra], env=env_for(None), capture_output=True, text=True,
+                          timeout=timeout)
 
 
 @contextmanager
@@ -59,7 +69,8 @@ def ros_context(domain: int):
 @contextmanager
 def running_system(tmp: Path, overrides: dict | None = None, record: bool = True):
     """A System plus a Client node in this process, ready; everything stopped afterwards."""
-    from biped_bringup.launcher import Client, System
+    from biped_bringup.tools.client import Client
+    from biped_bringup.tools.system import System
     domain = fresh_domain()
     system = System(tmp, domain, overrides or {}, record=record)
     with ros_context(domain):
@@ -111,15 +122,12 @@ def no_leftover_processes() -> list[str]:
     return session_processes()
 
 
-def start_launcher(out: Path, *extra: str, domain: int | None = None,
-                   env: dict | None = None) -> subprocess.Popen:
+def start_launcher(out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
     """``biped-ros launch`` as a child process (its output in out.parent / (out.name + .log)),
-    on a fresh domain unless told otherwise."""
-    domain = fresh_domain() if domain is None else domain
-    env = env_for(domain) if env is None else env
+    on a domain it claims (it prints it)."""
     log = open(out.parent / f"{out.name}.log", "w")
-    return subprocess.Popen(["biped-ros", "launch", "--out", str(out), "--domain-id",
-                             str(domain), *extra], env=env, stdout=log,
+    return subprocess.Popen(["biped-ros", "launch", "--out", str(out), *extra],
+                            env=env_for(None) if env is None else env, stdout=log,
                             stderr=subprocess.STDOUT, text=True)
 
 

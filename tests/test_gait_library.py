@@ -9,7 +9,8 @@ from biped_core.hybrid import Simulator
 from biped_core.model import NU
 from biped_core.poincare import jacobians, poincare_map
 from biped_core.robustness import robustness_map
-from biped_core.supervisor import GaitSupervisor, walk
+from biped_core.supervisor import GaitSupervisor
+from biped_core.walking import walk
 
 PHYSICAL = ("normal force", "friction cone", "swing foot above ground", "theta_dot",
             "lift-off", "torque bound")

@@ -17,6 +17,7 @@ import yaml
 
 from biped_core.library import DEFAULT_LIBRARY_FILE
 from biped_core.mcaplog import read_log
+from biped_core.modes import RunStatus
 from biped_core.paths import DEFAULT_PARAMS_FILE
 
 import rosutil
@@ -78,7 +79,7 @@ def test_two_launches_at_once_each_take_a_free_domain_and_walk_their_own_run(tmp
 def test_two_systems_on_one_domain_are_caught(tmp_path):
     """Forced onto one domain, the runs see each other's traffic and one of them stops with
     FOREIGN_TRAFFIC; neither reports a normal end."""
-    from biped_bringup.launcher import System
+    from biped_bringup.tools.system import System
     from biped_interfaces.srv import ResetSimulation
     with rosutil.running_system(tmp_path / "a", {"biped_sim_node": {"autostart": False}},
                                 record=False) as (system_a, c):
@@ -87,19 +88,22 @@ def test_two_systems_on_one_domain_are_caught(tmp_path):
                        {"biped_sim_node": {"autostart": True}}, record=False)
         other.start()
         try:
-            assert rosutil.spin_until(c, lambda: any(m.status == 8 for m in c.status_history),
-                                      60)
+            assert rosutil.spin_until(c, lambda: any(
+                m.status == RunStatus.FOREIGN_TRAFFIC for m in c.status_history), 60)
         finally:
             other.stop()
-    foreign = [m for m in c.status_history if m.status == 8]
+    foreign = [m for m in c.status_history if m.status == RunStatus.FOREIGN_TRAFFIC]
     assert foreign and ("another run" in foreign[0].reason or
                         "publishers" in foreign[0].reason), foreign
 
 
-def walking_launcher(tmp_path, settle: float = 2.0):
-    """``biped-ros launch`` into tmp_path/run, once it walks (and ``settle`` s more):
-    (process, its log)."""
-    proc = rosutil.start_launcher(tmp_path / "run")
+MODES = {"lockstep": (), "free-running": ("--free-running",)}
+
+
+def walking_launcher(tmp_path, settle: float = 2.0, mode: str = "lockstep"):
+    """``biped-ros launch`` into tmp_path/run, once it walks (and ``settle`` s more), in
+    lockstep or free-running: (process, its log)."""
+    proc = rosutil.start_launcher(tmp_path / "run", *MODES[mode])
     log = tmp_path / "run.log"
     assert rosutil.wait_for_text(log, "Ctrl-C to stop", 60), log.read_text()
     time.sleep(settle)
@@ -107,9 +111,10 @@ def walking_launcher(tmp_path, settle: float = 2.0):
 
 
 # ---- 2. any failed node fails the run ------------------------------------------------------
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("victim", ["gait_manager_node", "biped_sim_node", "biped_recorder"])
-def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
-    proc, log = walking_launcher(tmp_path)
+def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim, mode):
+    proc, log = walking_launcher(tmp_path, mode=mode)
     mine = rosutil.session_processes([f"/{victim} "])
     assert mine, "the victim is not running"
     for line in mine:
@@ -122,9 +127,10 @@ def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim):
 
 
 # ---- 3. signals ----------------------------------------------------------------------------
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
-def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig):
-    proc, log = walking_launcher(tmp_path)
+def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig, mode):
+    proc, log = walking_launcher(tmp_path, mode=mode)
     proc.send_signal(sig)
     proc.wait(60)
     assert proc.returncode == 0, log.read_text()
@@ -159,8 +165,9 @@ def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(t
         assert "interrupted before the recorder had written" in text
 
 
-def test_children_never_outlive_a_killed_launcher(tmp_path):
-    proc, _ = walking_launcher(tmp_path, settle=0.0)
+@pytest.mark.parametrize("mode", MODES)
+def test_children_never_outlive_a_killed_launcher(tmp_path, mode):
+    proc, _ = walking_launcher(tmp_path, settle=0.0, mode=mode)
     proc.kill()
     proc.wait(10)
     deadline = time.monotonic() + 10
@@ -188,8 +195,8 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline_and_says_where(tmp
     """The node ends itself by SIGALRM at its deadline; a second before, it writes its
     stacks to the file the launcher names, and the launcher's line names the function it
     hung in (no traceback in the line, none in the node's log)."""
-    from biped_bringup.launcher import System
     from biped_bringup.nodeutil import STACK_FILE_ENV
+    from biped_bringup.tools.system import System
     system = System(tmp_path, 0, {})
     (tmp_path / "logs").mkdir()
     env = rosutil.env_for(rosutil.fresh_domain())
@@ -339,11 +346,14 @@ def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(t
         # 5: a push the controller answers beyond the torque limit
         assert c.call("push", ApplyPush.Request(impulse=[0.0, 0.3, 0.0])).success
         assert rosutil.spin_until(c, lambda: any(
-            m.run_id == run and m.status in (2, 3, 4) for m in c.status_history), 60)
+            m.run_id == run and m.status in (RunStatus.FALLEN, RunStatus.CONSTRAINT_VIOLATED,
+                                              RunStatus.LOCKSTEP_TIMEOUT)
+            for m in c.status_history), 60)
         rosutil.spin_until(c, lambda: False, 2.0)
         statuses = [m for m in c.status_history if m.run_id == run]
-        assert not any(m.status == 4 for m in statuses)          # never LOCKSTEP_TIMEOUT
-        assert any(m.status == 3 and "torque" in m.reason for m in statuses), \
+        assert not any(m.status == RunStatus.LOCKSTEP_TIMEOUT for m in statuses)
+        assert any(m.status == RunStatus.CONSTRAINT_VIOLATED and "torque" in m.reason
+                   for m in statuses), \
             [m.reason for m in statuses]
         r = c.call("reset", ResetSimulation.Request(gait="gait2"), 30)
         assert r.success and r.run_id != run
@@ -357,7 +367,8 @@ def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(t
         rosutil.spin_until(c, lambda: c.count_subscribers(T.STATE.name) >= 2, 10)
         pub_s.publish(bad)
         assert rosutil.spin_until(c, lambda: any(
-            m.run_id == r.run_id and m.status == 8 for m in c.status_history), 30)
+            m.run_id == r.run_id and m.status == RunStatus.FOREIGN_TRAFFIC
+            for m in c.status_history), 30)
         rclpy.spin_once(c, timeout_sec=0.1)
         assert system.dead() == {}
     assert system.stop() == {}
@@ -381,7 +392,7 @@ def test_status_reports_the_latest_step(tmp_path):
     # Not the first status of the run, nor a stale one: a step of the command's lifetime
     # (the walk goes on while the command starts and stops).
     # (The status names the step being walked, one past the last impact.)
-    assert before <= st["gait_status"]["step_index"] <= after + 1 and before >= 10
+    assert before <= st["gait_status"]["next_step"] <= after + 1 and before >= 10
 
 
 # ---- 9. damaged logs -----------------------------------------------------------------------
@@ -415,17 +426,17 @@ def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path
 
 # ---- 10. unwritable outputs, checked before the work ---------------------------------------
 def test_unwritable_outputs_are_refused_before_the_work(demo_log):
-    bad = "/proc/biped/x"
-    t0 = time.monotonic()
+    bad = "/proc/biped/x"               # /proc exists; nothing can be created in it
     for args in (("report", str(demo_log), "--out", bad),
                  ("robustness", "--gait", "gait1", "--out", bad),
                  ("reproduce", "--out", bad),
                  ("gait", "design", "--step-length", "0.165", "--name", "g", "--out",
                   bad + "/lib.yaml")):
-        one_clean_line(biped(*args), 2, "cannot write")
-    assert time.monotonic() - t0 < 60
+        proc = biped(*args)             # one line and no progress: refused before the work
+        one_clean_line(proc, 2, "cannot create the")
+        assert bad in proc.stderr
     proc = biped_ros("launch", "--out", bad, "--domain-id", str(rosutil.fresh_domain()))
-    one_clean_line(proc, 2, "cannot write")
+    one_clean_line(proc, 2, "cannot create the")
 
 
 # ---- 11., 12. inputs -----------------------------------------------------------------------
@@ -498,8 +509,8 @@ def test_a_log_missing_messages_the_run_sent_is_not_complete(tmp_path):
     from mcap.writer import Writer
 
     from biped_bringup import topics as T
-    from biped_bringup.cli import log_damage
-    from biped_bringup.recorder import RecorderNode
+    from biped_bringup.log.recorder import RecorderNode
+    from biped_bringup.tools.launch import log_damage
     from biped_core.mcaplog import LOST_METADATA
     said = []
     rec = SimpleNamespace(lost={}, _last_seq={}, get_logger=lambda: SimpleNamespace(

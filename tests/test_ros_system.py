@@ -14,8 +14,10 @@ import yaml
 from biped_core.constraints import PhysicalLimits
 from biped_core.hybrid import Simulator
 from biped_core.mcaplog import read_log
+from biped_core.modes import RunStatus
 from biped_core.report import step_table
-from biped_core.supervisor import GaitSupervisor, walk
+from biped_core.supervisor import GaitSupervisor
+from biped_core.walking import walk
 
 import rosutil
 
@@ -129,7 +131,8 @@ def test_log_decodes_to_what_was_published(tmp_path, library):
                                                     velocity_perturbation=[0.02] * 6), 30)
         assert r.success, r.message
         assert rosutil.spin_until(c, lambda: c.sim_status is not None and
-                                  c.sim_status.status == 5 and len(c.impacts) >= 5, 60)
+                                  c.sim_status.status == RunStatus.STEP_LIMIT and
+                                  len(c.impacts) >= 5, 60)
         live = [(m.step_index, list(m.pre_impact_state)) for m in c.impacts]
     logged = [(m.step_index, list(m.pre_impact_state)) for m in impacts(tmp_path)]
     assert logged == live and len(live) == 5
@@ -163,7 +166,7 @@ def test_bad_requests_are_rejected_and_change_nothing(tmp_path):
             assert not r.success and r.message
         assert rosutil.spin_until(c, lambda: c.impacts[-1].step_index >= step_before + 2)
         assert all(m.step_index != 0 for m in c.impacts if m.step_index > step_before)
-        assert c.sim_status.status == 1                    # still RUNNING
+        assert c.sim_status.status == RunStatus.RUNNING
 
 
 def test_multi_hop_transition_over_ros(tmp_path, params, library):
@@ -184,7 +187,7 @@ def test_multi_hop_transition_over_ros(tmp_path, params, library):
         assert list(r.plan) == ["gait2", "L14", "L13", "L12"] and len(r.xi) == 3 * 6
         assert rosutil.spin_until(c, lambda: c.gait_status.current_gait == "L12" and
                                   c.gait_status.phase == 0 and c.gait_status.converged, 120)
-        assert c.sim_status.status == 1                    # RUNNING: no fall, no violation
+        assert c.sim_status.status == RunStatus.RUNNING          # no fall, no violation
     gaits = [g for g, _ in seen]
     visited = [g for i, g in enumerate(gaits) if i == 0 or g != gaits[i - 1]]
     assert visited == ["gait2", "L14", "L13", "L12"]
@@ -202,7 +205,7 @@ def test_killing_the_controller_gives_a_lockstep_timeout(tmp_path):
         assert rosutil.spin_until(c, lambda: len(c.impacts) >= 2)
         system.procs["controller_node"].kill()
         t0 = time.monotonic()
-        assert rosutil.spin_until(c, lambda: c.sim_status.status == 4, 20)
+        assert rosutil.spin_until(c, lambda: c.sim_status.status == RunStatus.LOCKSTEP_TIMEOUT, 20)
         assert time.monotonic() - t0 < 10
         assert "no torque command" in c.sim_status.reason
         n = len(c.impacts)

@@ -14,6 +14,7 @@ import yaml
 from biped_core.errors import ConfigError
 from biped_core.library import DEFAULT_LIBRARY_FILE, load_library, save_library
 from biped_core.library_add import load_add_spec
+from biped_core.modes import RunStatus
 from biped_core.paths import DATA_DIR
 from biped_core.supervisor import GaitSupervisor
 
@@ -85,8 +86,8 @@ def test_walk_to_the_new_gait_over_ros(user_library, tmp_path):
         assert r.accepted and list(r.plan) == ["gait2", NAME], r.message
         assert rosutil.spin_until(c, lambda: c.gait_status.current_gait == NAME and
                                   c.gait_status.phase == 0 and c.gait_status.converged, 120)
-        assert c.sim_status.status == 1
-        assert not any(m.status == 3 for m in c.status_history)
+        assert c.sim_status.status == RunStatus.RUNNING
+        assert not any(m.status == RunStatus.CONSTRAINT_VIOLATED for m in c.status_history)
 
 
 def test_the_launcher_takes_the_user_library(user_library, tmp_path):

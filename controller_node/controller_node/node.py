@@ -2,39 +2,59 @@
 
 Answers every HybridState with the TorqueCommand of eq. (11) (event-based output, eq. 12)
 or eq. (22) (transition output, eq. 23), computed by biped_core.control. The output of a
-step is built on its first tick, from the step's actual x+ and its StepCommand; a step's
-first tick is answered only once its StepCommand has arrived. Messages carry the run's
+step is built on its first tick, from the step's actual x+ and its StepCommand, and built
+again on the tick the plant says its impact has resolved at (``impact_settled``: MuJoCo's
+contact resolves an impact over the first ms of a step); a step's first tick is answered
+only once its StepCommand has arrived. Messages carry the run's
 identity: a state is answered only with a command of its own run. When no torque can be
 computed (a singular decoupling matrix, a non-finite result) the controller publishes a
 Fault, and the simulator ends the run with that reason.
+
+The sensor path is the controller's: with ``noise_angle`` / ``noise_rate`` it sees each
+state with seeded measurement noise (``biped_core.sensing``). ``artificial_delay`` and
+``artificial_jitter`` hold every answer back by that long (a uniform jitter on top, seeded),
+so that a free-running simulator's tolerance of late torques can be mapped.
 """
 from __future__ import annotations
 
 from biped_core.processes import not_sourced
 
 try:
+    import time
+
     import numpy as np
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.node import Node
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import lockstep_node, run_node
+    from biped_bringup.nodeutil import WaitLoop, declare, lockstep_node, run_node
     from biped_core.control import Controller, Output, compile_kernels
     from biped_core.model import BipedModel
     from biped_core.params import load_params
+    from biped_core.sensing import NoiseSpec
     from biped_interfaces.msg import Fault, TorqueCommand
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     not_sourced("controller_node", exc)
 
 
+PARAMETERS = (
+    ("params_file", "", "robot parameter file ('' = shipped robot.yaml)"),
+    ("noise_angle", 0.0, "sigma of the measurement noise on q1..q8 [rad]"),
+    ("noise_rate", 0.0, "sigma of the measurement noise on dq1..dq8 [rad/s]"),
+    ("noise_seed", 0, "seed of the measurement noise"),
+    ("artificial_delay", 0.0, "hold every torque answer back this long [s]"),
+    ("artificial_jitter", 0.0, "and by up to this much more, uniform and seeded [s]"),
+)
+
+
 class ControllerNode(Node):
     def __init__(self):
         super().__init__(T.CONTROLLER_NODE)
-        params_file = self.declare_parameter(
-            "params_file", "", ParameterDescriptor(
-                description="robot parameter file ('' = shipped robot.yaml)")).value
-        params = load_params(params_file or None)
+        p = self.p = declare(self, PARAMETERS)
+        params = load_params(p.params_file or None)
         self.controller = Controller(BipedModel(params.robot), params.control)
+        self.sensor = NoiseSpec(float(p.noise_angle), float(p.noise_rate),
+                                int(p.noise_seed)).sensor(0)
+        self.delay_rng = np.random.default_rng(int(p.noise_seed))
         compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.run_id: int | None = None     # the run of the latest StepCommand
         self.plans: dict = {}              # step -> (stamp of its first tick, StepPlan)
@@ -79,8 +99,11 @@ class ControllerNode(Node):
             pending, self.pending = self.pending, None
             self.on_state(pending)
 
+    def wait_loop(self) -> WaitLoop:
+        return WaitLoop(self.lockstep_node, self)
+
     def on_state(self, msg) -> None:
-        x = T.state_vector(msg)
+        x = self.sensor.measure(T.state_vector(msg))
         if not T.finite(x):
             self.get_logger().error(f"rejected HybridState at step {msg.step_index}: NaN state")
             return
@@ -90,13 +113,14 @@ class ControllerNode(Node):
         if self.failed:
             return
         step = int(msg.step_index)
-        out = self.outputs.get(step) if not msg.step_start else None
+        rebuild = msg.step_start or msg.impact_settled      # eq. (12): h_e from this state
+        out = self.outputs.get(step) if not rebuild else None
         if out is None:
             stamp, plan = self.plans.get(step, (None, None))
             if plan is None or (msg.step_start and stamp != T.stamp_ns(msg.header.stamp)):
                 self.pending = msg          # answered once this step's StepCommand arrives
                 return
-            if not msg.step_start:
+            if not rebuild:
                 self.get_logger().warning(f"step {step}: first tick missed; the output starts "
                                           f"from the current state")
             try:
@@ -117,6 +141,8 @@ class ControllerNode(Node):
         cmd = self.cmd                      # one message, refilled: it is sent at publish
         cmd.step_index, cmd.effort, cmd.run_id = step, u, msg.run_id
         cmd.header.stamp = msg.header.stamp
+        if self.p.artificial_delay or self.p.artificial_jitter:
+            time.sleep(self.p.artificial_delay + self.p.artificial_jitter * self.delay_rng.random())
         self.pub.publish(cmd)
 
     def fault(self, state, reason: str) -> None:

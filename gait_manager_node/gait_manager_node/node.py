@@ -6,22 +6,28 @@ StepCommand, then a GaitStatus. Requests come through ~/transition_to_gait,
 ~/set_gain_policy and ~/list_gaits; a rejected request changes nothing. Every message is
 checked before it changes anything: impacts of another run, out of order or not finite
 are dropped with a warning, and a plan that cannot be made is published as a Fault.
+
+The manager never reads the plant's parameters. It is told whose orbits and gains to walk
+with (``orbit``: the design model's, or those the library holds of an engine's own step
+map), how to judge convergence (``convergence``: to the library's reference, or by the
+step-to-step change where the plant walks an orbit of its own), and, on its sensor path,
+the measurement noise of the x^- it plans from.
 """
 from __future__ import annotations
 
 from biped_core.processes import not_sourced
 
 try:
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.node import Node
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import run_node
+    from biped_bringup.nodeutil import declare, run_node
     from biped_core.errors import BipedError
     from biped_core.library import load_library
-    from biped_core.modes import SimMode
+    from biped_core.modes import Convergence, SimMode, choice
     from biped_core.params import load_params
     from biped_core.scheduler import check_policy
+    from biped_core.sensing import NoiseSpec
     from biped_core.supervisor import GaitSupervisor
     from biped_interfaces.msg import Fault, GaitStatus, StepCommand
     from biped_interfaces.srv import ListGaits, SetGainPolicy, TransitionToGait
@@ -29,24 +35,40 @@ except ImportError as exc:                           # pragma: no cover - a user
     not_sourced("gait_manager_node", exc)
 
 
+PARAMETERS = (
+    ("params_file", "", "robot parameter file ('' = shipped robot.yaml)"),
+    ("library_file", "", "gait library ('' = shipped library)"),
+    ("gain_policy", "adaptive", "adaptive, K1..K4 or none"),
+    ("control_rate", 0.0, "the simulator's tick rate [Hz] (0: the parameter file's); selects "
+                          "the sampled-loop fixed points"),
+    ("hop_tolerance", 0.0, "the convergence at which a transition step may start (0: the "
+                           "convergence tolerance)"),
+    ("orbit", "rigid", "whose orbits and gains: rigid (the design model's) or an engine's "
+                       "own from the library (mujoco)"),
+    ("convergence", "reference", "reference: to the library's orbit; step-to-step: the "
+                                 "step-to-step change, where the plant has an orbit of its own"),
+    ("noise_angle", 0.0, "sigma of the measurement noise on q1..q8 of x^- [rad]"),
+    ("noise_rate", 0.0, "sigma of the measurement noise on dq1..dq8 of x^- [rad/s]"),
+    ("noise_seed", 0, "seed of the measurement noise"),
+    ("settle", False, "judge convergence by the step-to-step change to the settle tolerance "
+                      "(feedback.settle_tol), as under noise: a plant whose ticks are not "
+                      "deterministic (a free-running simulator)"),
+)
+
+
 class GaitManagerNode(Node):
     def __init__(self):
         super().__init__(T.MANAGER_NODE)
-
-        def param(name, default, text):
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=text)).value
-        params_file = param("params_file", "", "robot parameter file ('' = shipped robot.yaml)")
-        library_file = param("library_file", "", "gait library ('' = shipped library)")
-        self.policy = param("gain_policy", "adaptive", "adaptive, K1..K4 or none")
-        rate = param("control_rate", 0.0, "the simulator's tick rate [Hz] (0: the parameter "
-                                          "file's); selects the sampled-loop fixed points")
-        self.hop_tolerance = param("hop_tolerance", 0.0, "||dx|| at which a transition step "
-                                   "may start (0: the convergence tolerance)")
-        self.params = load_params(params_file or None)
-        self.library = load_library(library_file or None)
-        self.references = self.library.references(
-            SimMode.SAMPLED, rate or self.params.control.control_rate)
+        p = self.p = declare(self, PARAMETERS)
+        self.policy, self.hop_tolerance = p.gain_policy, p.hop_tolerance
+        self.params = load_params(p.params_file or None)
+        rate = p.control_rate or self.params.control.control_rate
+        self.convergence = choice(Convergence, p.convergence, "convergence")
+        noise = NoiseSpec(float(p.noise_angle), float(p.noise_rate), int(p.noise_seed))
+        self.sensor, self.noisy = noise.sensor(1), noise.active or bool(p.settle)
+        library = load_library(p.library_file or None)
+        self.references = library.references(SimMode.SAMPLED, rate, p.orbit)
+        self.library = library.for_engine(p.orbit, rate)
         for gait in self.library.gaits.values():
             check_policy(self.policy, list(gait.gains))
         self.supervisor: GaitSupervisor | None = None
@@ -62,7 +84,8 @@ class GaitManagerNode(Node):
 
     def new_supervisor(self, gait: str) -> GaitSupervisor:
         return GaitSupervisor.from_params(self.params, self.library, gait, self.policy,
-                                          self.references, self.hop_tolerance or None)
+                                          self.references, self.hop_tolerance or None,
+                                          self.convergence, self.noisy)
 
     def on_impact(self, msg) -> None:
         step = int(msg.step_index)
@@ -91,7 +114,8 @@ class GaitManagerNode(Node):
         self.supervisor.next_step = step + 1
         self.last_step = step
         try:
-            plan = self.supervisor.plan_step(list(msg.pre_impact_state))
+            plan = self.supervisor.plan_step(self.sensor.measure(
+                T.vector(msg.pre_impact_state)))
         except BipedError as exc:
             self.fault(msg, f"step {step + 1}: no plan: {exc}")
             return
@@ -116,8 +140,8 @@ class GaitManagerNode(Node):
                          current_gait=s["gait"], target_gait=s["target"],
                          phase=T.PHASE_TO_MSG[s["phase"]], plan=s["hops"],
                          gain_policy=s["policy"], gain_index=s["gain_index"],
-                         step_mode=T.MODE_TO_MSG[s["mode"]],
-                         error_norm=s["error_norm"], converged=s["converged"])
+                         step_mode=T.MODE_TO_MSG[s["mode"]], error_norm=s["error_norm"],
+                         step_change=s["step_change"], converged=s["converged"])
         if stamp is not None:
             msg.header.stamp = stamp
         self.pub_status.publish(msg)

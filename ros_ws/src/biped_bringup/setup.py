@@ -7,7 +7,7 @@ package_name = "biped_bringup"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=[package_name, f"{package_name}.log", f"{package_name}.tools"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -21,8 +21,7 @@ setup(
     description="Bring-up, recorder, replay and launcher of the biped system",
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "biped-ros = biped_bringup.entry:ros_cli",
-        "biped_recorder = biped_bringup.entry:recorder",
-        "biped_replay = biped_bringup.entry:replay",
+        "biped-ros = biped_bringup.tools:ros_cli",
+        "biped_recorder = biped_bringup.log:recorder",
     ]},
 )

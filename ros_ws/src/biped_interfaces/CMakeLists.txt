@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StepCommand.msg"
   "msg/GaitStatus.msg"
   "msg/SimStatus.msg"
+  "msg/PlantInfo.msg"
   "srv/TransitionToGait.srv"
   "srv/ListGaits.srv"
   "srv/SetGainPolicy.srv"

@@ -12,11 +12,10 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from biped_core.world import LINKS, MASSES, Footprint, WorldPlacement
+from biped_core.world import LINKS, MASSES, Footprint, WorldPlacement, body_points
 
 FRAME = "world"
 LINK_WIDTH = 0.02           # [m]
-MASS_SCALE = {"torso": 0.09}
 MASS_DEFAULT = 0.05         # [m] sphere diameter of a leg mass
 FOOT = 0.04                 # [m] sphere diameter of a foot
 FOOTPRINT = (0.10, 0.05, 0.002)   # [m] length, width, thickness; centred on the ground
@@ -101,3 +100,35 @@ def clear(stamp) -> Marker:
 
 def array(markers: list[Marker]) -> MarkerArray:
     return MarkerArray(markers=markers)
+
+
+class RobotMarkers:
+    """The simulator's /biped/markers, behind one object: the robot while it walks, and at
+    every impact the robot with its new footprint and the latest ``keep`` footprints."""
+
+    def __init__(self, publisher, model, keep: int, timing=None):
+        self.pub, self.model, self.keep = publisher, model, keep
+        self.world = WorldPlacement(keep=keep)
+        self.label = ""
+        self.timing = timing
+
+    def start(self, stamp, label: str) -> None:
+        """A new run: no footprint of the last one, the ground, the first footprint."""
+        self.world = WorldPlacement(keep=self.keep)
+        self.label = label
+        self.pub.publish(array([clear(stamp), ground(stamp),
+                                footprint(stamp, self.world.footprints[0])]))
+
+    def robot(self, x, stamp, step: int) -> None:
+        """The robot at state x of the current step."""
+        self.pub.publish(array(robot(stamp, self.world, body_points(self.model, x),
+                                     f"{self.label}  step {step}")))
+
+    def impact(self, x_minus, impact, stamp, step: int) -> None:
+        """The robot at the impact, its swing foot on the ground where the next step stands,
+        and the footprints."""
+        at_impact = robot(stamp, self.world, body_points(self.model, x_minus),
+                          f"{self.label}  step {step}")
+        self.world.impact(impact.swing_foot, impact.swing_yaw)
+        self.pub.publish(array(at_impact + [ground(stamp)] +
+                               [footprint(stamp, fp) for fp in self.world.footprints]))

@@ -17,10 +17,12 @@ from __future__ import annotations
 import faulthandler
 import functools
 import os
+import secrets
 import signal
 import sys
 import threading
 import time
+from types import SimpleNamespace
 from typing import Callable
 
 import rclpy
@@ -43,6 +45,7 @@ STACK_FILE_ENV = "BIPED_STACK_FILE"     # where a stuck stop's stacks go (not th
 _STOP = threading.Event()
 _deadline: int | None = None
 _stack_file = None
+_on_stop: list[Callable[[], None]] = []      # what a stop wakes (a wait set's guard condition)
 
 
 def _arm_deadline() -> None:
@@ -83,6 +86,8 @@ def _request_stop(_signum, _frame) -> None:
     if not _STOP.is_set():
         _arm_deadline()
     _STOP.set()
+    for wake in _on_stop:
+        wake()
 
 
 def install_stop_handlers(deadline: int | None = None) -> None:
@@ -139,6 +144,38 @@ def answering(callback: Callable, name: str, logger) -> Callable:
     return run
 
 
+def new_run_id(used: set[int]) -> int:
+    """A fresh nonzero 32-bit identity for a run."""
+    while True:
+        rid = secrets.randbits(32)
+        if rid and rid not in used:
+            return rid
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float) -> bool:
+    """Poll ``predicate`` every 10 ms for up to ``timeout`` [s]; its last value."""
+    t0 = time.monotonic()
+    while not predicate() and time.monotonic() - t0 < timeout:
+        time.sleep(0.01)
+    return predicate()
+
+
+def declare(node, table) -> SimpleNamespace:
+    """Declare a node's parameters from its table of (name, default, description): their
+    values (the defaults, or what --ros-args and the params file say)."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return SimpleNamespace(**{
+        name: node.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+        for name, default, text in table})
+
+
+def init_rclpy() -> None:
+    """rclpy in a command (not a node) without its own signal handlers: SIGINT, SIGTERM and
+    SIGHUP all raise KeyboardInterrupt at the next safe point, one clean path for every stop."""
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    install_stop_handlers()
+
+
 def lockstep_node(name: str) -> "rclpy.node.Node":
     """A bare node for a process's 1 kHz lockstep subscriptions: no parameter services, no
     rosout, and the QoS-event handler of its parameter-event publisher dropped, so that its
@@ -153,32 +190,75 @@ def lockstep_node(name: str) -> "rclpy.node.Node":
     return hot
 
 
-def spin_lockstep(hot, node) -> None:
-    """Spin ``hot`` (the lockstep subscriptions) on every wake-up and ``node`` (services,
-    timers, parameters, other topics) at most every ``COLD_PERIOD``, in this one thread.
+class WaitLoop:
+    """The loop of a process with 1 kHz lockstep topics, in one thread and without an executor
+    on the hot path.
 
-    rclpy's executor rebuilds its wait set from every entity of its nodes on each wake-up;
-    with a node's parameter services, QoS-event handlers and services that is most of a
-    1 kHz tick's budget. (rclpy's experimental EventsExecutor would avoid it, but in this
-    build of the wheels it spins a core at 100 % while idle.)"""
-    from rclpy.executors import SingleThreadedExecutor
-    fast, slow = SingleThreadedExecutor(), SingleThreadedExecutor()
-    fast.add_node(hot)
-    slow.add_node(node)
-    context = node.context
-    next_slow = 0.0
-    try:
-        while context.ok() and not _STOP.is_set():
-            fast.spin_once(timeout_sec=COLD_PERIOD)
-            now = time.monotonic()
-            if now >= next_slow:
-                slow.spin_once(timeout_sec=0.0)
-                next_slow = now + COLD_PERIOD
-    finally:
-        # Release the executors while the context lives: collected after shutdown, they
-        # would complain on stderr.
-        fast.shutdown(timeout_sec=0.1)
-        slow.shutdown(timeout_sec=0.1)
+    ``hot`` (a ``lockstep_node``) holds the lockstep subscriptions: they are served from one
+    wait set that lives as long as the loop, with a guard condition that a stop signal
+    triggers; their messages are taken directly from the subscription (as
+    ``rclpy.wait_for_message`` does) and handed to the subscription's callback. rclpy's
+    executor would instead rebuild its wait set from every entity of its nodes on each
+    wake-up, most of a tick's budget. ``node`` (services, timers, parameters, the other
+    topics) keeps an executor, spun from the same thread at most every ``COLD_PERIOD``.
+    ``deadline()`` (optional) is the monotonic time by which ``on_deadline()`` must run (the
+    free-running simulator's next tick)."""
+
+    def __init__(self, hot, node, deadline=None, on_deadline=None):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.guard_condition import GuardCondition
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        self.hot, self.node = hot, node
+        self.context = node.context
+        self.subs = list(hot.subscriptions)
+        self.stop_guard = GuardCondition(None, None, self.context)
+        self.wait_set = _rclpy.WaitSet(len(self.subs), 1, 0, 0, 0, 0, self.context.handle)
+        self.cold = SingleThreadedExecutor(context=self.context)
+        self.cold.add_node(node)
+        self.deadline, self.on_deadline = deadline, on_deadline
+        self.woke = time.perf_counter()        # when the last wait returned
+        self.finished = False                  # a callback ends the loop by setting it
+
+    def _take(self, sub) -> None:
+        while True:
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return
+            sub.callback(got[0])
+
+    def run(self) -> None:
+        ws, guard = self.wait_set, self.stop_guard
+        _on_stop.append(guard.trigger)
+        next_cold = 0.0
+        try:
+            while self.context.ok() and not _STOP.is_set() and not self.finished:
+                now = time.monotonic()
+                wake = next_cold if self.deadline is None else min(next_cold, self.deadline())
+                ws.clear_entities()
+                for sub in self.subs:
+                    with sub.handle:
+                        ws.add_subscription(sub.handle)
+                with guard.handle:
+                    ws.add_guard_condition(guard.handle)
+                ws.wait(max(0, int((wake - now) * 1e9)))
+                self.woke = time.perf_counter()
+                ready = ws.get_ready_entities("subscription")
+                for sub in self.subs:
+                    if sub.handle.pointer in ready:
+                        self._take(sub)
+                now = time.monotonic()
+                if self.deadline is not None and now >= self.deadline():
+                    self.on_deadline()
+                if now >= next_cold:
+                    self.cold.spin_once(timeout_sec=0.0)
+                    next_cold = time.monotonic() + COLD_PERIOD
+        finally:
+            _on_stop.remove(guard.trigger)
+            # Release the executor while the context lives: collected after shutdown, it
+            # would complain on stderr.
+            self.cold.shutdown(timeout_sec=0.1)
+            guard.destroy()
 
 
 def spin(node) -> None:
@@ -200,7 +280,11 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     after a signal, 2 with one line on a configuration error, 1 with one line on anything
     else (a node that crashed)."""
     install_stop_handlers(STOP_DEADLINE)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:            # noqa: BLE001 - malformed ROS arguments: one line
+        print(f"{name}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
+        sys.exit(2)
     node = None
     code = 0
     profile = os.environ.get("BIPED_PROFILE_DIR")
@@ -211,11 +295,11 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
             import cProfile
             profiler = cProfile.Profile()
             profiler.enable()
-        hot = getattr(node, "lockstep_node", None)
-        if hot is None:
+        loop = getattr(node, "wait_loop", None)
+        if loop is None:
             spin(node)
         else:
-            spin_lockstep(hot, node)
+            loop().run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BipedError as exc:

@@ -76,9 +76,10 @@ SIM_STATUS = Topic("/biped/status", "biped_interfaces/msg/SimStatus", QOS_LATCHE
 FAULT = Topic("/biped/fault", "biped_interfaces/msg/Fault", QOS_LATCHED)
 MARKERS = Topic("/biped/markers", "visualization_msgs/msg/MarkerArray", QOS_MARKERS,
                 stamp_in_sequence=True)
+PLANT = Topic("/biped/plant", "biped_interfaces/msg/PlantInfo", QOS_LATCHED)
 
 ALL_TOPICS = (CLOCK, JOINT_STATES, STATE, TORQUE, IMPACT, STEP_COMMAND, GAIT_STATUS, SIM_STATUS,
-              FAULT, MARKERS)
+              FAULT, MARKERS, PLANT)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 SIM_NODE = "biped_sim_node"
@@ -130,9 +131,121 @@ def state_vector(msg) -> np.ndarray:
     return np.concatenate([np.asarray(msg.q, dtype=float), np.asarray(msg.dq, dtype=float)])
 
 
+def vector(values) -> np.ndarray:
+    """A message's float array as a numpy vector."""
+    return np.asarray(values, dtype=float)
+
+
 def finite(values) -> bool:
     """Every value a finite number (a message's array or a numpy vector)."""
     return bool(np.isfinite(np.asarray(values, dtype=float)).all())
+
+
+def shared_domain(what: str) -> str:
+    """Why a run ends FOREIGN_TRAFFIC: ``what`` was seen on this run's domain."""
+    return (f"{what} on this ROS domain: two systems share it; give each its own "
+            f"ROS_DOMAIN_ID")
+
+
+# ---- the simulator's messages ----------------------------------------------------------------
+def fill_state(msg, plant, run_id: int) -> None:
+    """A HybridState of the plant's current tick (one message, refilled: rclpy sends it at
+    publish)."""
+    msg.header.stamp = to_stamp(plant.time)
+    msg.run_id = run_id
+    msg.step_index = plant.step
+    msg.stance_leg = plant.stance
+    msg.step_start = plant.step_time == 0.0
+    msg.impact_settled = plant.impact_settled()
+    msg.q = plant.x[:NQ]
+    msg.dq = plant.x[NQ:]
+    msg.theta = float(-plant.x[0] - 0.5 * plant.x[2])
+
+
+def impact_msg(step: int, run_id: int, plant, x_minus, impact, record, limits,
+               reset_gait: str = "", deadline_misses: int = 0):
+    """The ImpactEvent of the step ``step`` that ended at ``x_minus`` (step 0: a reset),
+    with the physical margins of its ``record`` (None at a reset)."""
+    from biped_interfaces.msg import ImpactEvent
+    msg = ImpactEvent(step_index=step, run_id=run_id, reset_gait=reset_gait)
+    msg.header.stamp = to_stamp(plant.time)
+    msg.stance_leg_before = 1 - plant.stance if step else plant.stance
+    msg.stance_leg_after = plant.stance
+    msg.pre_impact_state = np.asarray(x_minus, dtype=float)
+    msg.post_impact_state = impact.x_plus
+    msg.step_length = impact.step_length
+    msg.step_width = impact.step_width
+    msg.impulse = impact.impulse
+    msg.kinetic_energy_ratio = impact.kinetic_energy_ratio
+    msg.liftoff_velocity = impact.liftoff_velocity
+    nan = float("nan")
+    msg.stance_slip = msg.stance_yaw = msg.impact_duration = msg.start_liftoff_velocity = nan
+    if record is not None:
+        msg.step_duration = record.duration
+        msg.peak_torque = record.peak_torque
+        msg.min_normal_force = record.min_normal_force
+        msg.max_friction_ratio = record.max_friction_ratio
+        msg.min_swing_height = record.min_swing_height
+        msg.min_theta_dot = record.min_theta_dot
+        msg.violations = [m.message(step) for m in record.violations(limits)]
+        msg.saturated_ticks = int(record.saturated_ticks)
+        msg.deadline_misses = int(deadline_misses)
+        info = record.info
+        for key in ("stance_slip", "stance_yaw", "impact_duration"):
+            setattr(msg, key, float(info.get(key) if info.get(key) is not None else nan))
+        msg.start_liftoff_velocity = float(info.get("liftoff_velocity", nan))
+        msg.settled_state = [float(v) for v in info.get("settled_state") or []]
+    return msg
+
+
+def status_msg(code: int, reason: str, run_id: int, step: int, t: float, ended: bool,
+               deadline_misses: int = 0):
+    from biped_interfaces.msg import SimStatus
+    msg = SimStatus(status=code, reason=reason, run_id=run_id, ended=ended, step_index=step,
+                    deadline_misses=int(deadline_misses))
+    msg.header.stamp = to_stamp(t)
+    return msg
+
+
+def joint_state_msg(plant, u, stamp):
+    """/joint_states of the plant's state: the physical joints (the stance foot's too)."""
+    from sensor_msgs.msg import JointState
+
+    from biped_core.model import PHYSICAL_JOINTS, physical_joints
+    js = JointState(name=list(PHYSICAL_JOINTS))
+    js.header.stamp = stamp
+    pos, vel, eff = physical_joints(plant.x[:NQ], plant.x[NQ:], u, plant.stance)
+    js.position, js.velocity, js.effort = pos.tolist(), vel.tolist(), eff.tolist()
+    return js
+
+
+def plant_info_msg(params, spec, run_id: int, t: float, lockstep: bool):
+    """The PlantInfo of a run: the engine and the plant's values beside the design model's."""
+    from biped_interfaces.msg import PlantInfo
+    d = spec.describe(params)
+    msg = PlantInfo(run_id=run_id, engine=d["engine"], names=list(d["parameters"]),
+                    plant_values=[v["plant"] for v in d["parameters"].values()],
+                    design_values=[v["design"] for v in d["parameters"].values()],
+                    torque_delay_ticks=d["torque_delay_ticks"], saturate=d["saturate"],
+                    lockstep=bool(lockstep), plant_params=d.get("plant_params") or "")
+    msg.header.stamp = to_stamp(t)
+    return msg
+
+
+def gait_status_dict(g) -> dict:
+    """A GaitStatus as plain data (``biped-ros status``)."""
+    phases = {v: k for k, v in PHASE_TO_MSG.items()}
+    return {"next_step": g.step_index, "current_gait": g.current_gait,
+            "target_gait": g.target_gait, "phase": phases.get(g.phase), "plan": list(g.plan),
+            "gain_policy": g.gain_policy, "gain_index": g.gain_index,
+            "error_norm": g.error_norm, "step_change": g.step_change, "converged": g.converged}
+
+
+def sim_status_dict(s, names: dict[int, str]) -> dict:
+    """A SimStatus as plain data; ``step`` is the step under way (or the last that ended)."""
+    return {"status": names.get(s.status), "reason": s.reason, "run_id": s.run_id,
+            "step": s.step_index, "ended": s.ended, "deadline_misses": s.deadline_misses,
+            "time": s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec}
 
 
 def plan_to_msg(plan: StepPlan, msg) -> None:

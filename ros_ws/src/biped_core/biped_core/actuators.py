@@ -47,6 +47,12 @@ class Actuators:
             u = np.clip(u, -self.limit, self.limit)
         return u
 
+    def switch_stance(self, old: int, new: int) -> None:
+        """An impact: the commands still in the line act on the same physical joints, now
+        in the new stance's convention (``model.relabel_torque``)."""
+        from .model import relabel_torque
+        self._line = deque(relabel_torque(u, old, new) for u in self._line)
+
     def take_saturated(self) -> int:
         """The clipped ticks counted since the last call (a step's count)."""
         n, self.saturated = self.saturated, 0

@@ -65,7 +65,7 @@ def gait_check(params, lib: GaitLibrary, name: str) -> dict:
 
 
 def gains_report(params, lib: GaitLibrary, name: str, reading: str = REDUCED,
-                 engine: str = "rigid", progress=None) -> dict:
+                 engine: str = "rigid", progress=None, orbit=None) -> dict:
     """K1..K4 recomputed at the gait's fixed point (in the DLQR ``reading``), and the
     closed-loop eigenvalues of A - F K_m for each (and for no feedback): Table 2. With an
     ``engine`` other than the design model's, its own orbit, Jacobians and gains
@@ -76,24 +76,29 @@ def gains_report(params, lib: GaitLibrary, name: str, reading: str = REDUCED,
         lin = jacobians(params, gait.x_star,
                         StepSettings.from_params(params, gait.step_duration))
     else:
-        from .engine_gains import engine_orbit
-        from .plants import PlantSpec
-        orbit = engine_orbit(params, PlantSpec(engine), gait, progress=progress)
+        if orbit is None:
+            from .orbit_search import engine_orbit
+            from .plants import PlantSpec
+            orbit = engine_orbit(params, PlantSpec(engine), gait, progress=progress)
         lin = orbit.lin
         entry = orbit.entry(params, gait)
         extra = {"orbit": {k: v for k, v in entry.items() if k not in ("gains",)},
                  "entry": entry}
     gains = dlqr_gains(lin, params.feedback, reading)
-    eig = {n: eigen_pairs(closed_loop_eigenvalues(lin, K), 3) for n, K in gains.items()}
-    eig["none"] = eigen_pairs(closed_loop_eigenvalues(lin, None), 3)
-    radius = {n: float(np.max(np.abs(closed_loop_eigenvalues(lin, K)))) for n, K in gains.items()}
-    radius["none"] = float(np.max(np.abs(lin.eigenvalues)))
+    # On an engine with a carry, the eigenvalues of its whole map (the gains act on x).
+    closed = orbit.closed_loop if orbit is not None else \
+        (lambda K: closed_loop_eigenvalues(lin, K))
+    open_loop = orbit.full.eigenvalues if orbit is not None else lin.eigenvalues
+    eig = {n: eigen_pairs(closed(K), 3) for n, K in gains.items()}
+    eig["none"] = eigen_pairs(open_loop, 3)
+    radius = {n: float(np.max(np.abs(closed(K)))) for n, K in gains.items()}
+    radius["none"] = float(np.max(np.abs(open_loop)))
     return {"gait": name, "dlqr": reading, "engine": str(engine),
             "gains": {n: K.tolist() for n, K in gains.items()},
             "gain_norms": {n: float(np.linalg.norm(K)) for n, K in gains.items()},
             "weights": [{"name": w.name, "Q": w.Q, "R": w.R} for w in params.feedback.dlqr],
             "eigenvalues": eig, "spectral_radius": radius,
-            "open_loop_eigenvalues_all": eigen_pairs(lin.eigenvalues), **extra}
+            "open_loop_eigenvalues_all": eigen_pairs(open_loop), **extra}
 
 
 def sampled_vs_continuous(params, lib: GaitLibrary, name: str) -> dict:

@@ -164,6 +164,53 @@ def bench_gait_add(params, lib: GaitLibrary) -> dict:
             "gait_add_transitions_feasible": sum(1 for t in s["transitions"] if t["feasible"])}
 
 
+def bench_mujoco(params, lib: GaitLibrary, gait: str = "gait1") -> dict:
+    """mujoco_tick_us / mujoco_pinned_tick_us: one tick of a sampled step of gait 1 on each
+    MuJoCo engine (the plant's work, Python included), beside the rigid engine's tick
+    measured in the same run (``*_over_rigid``); mujoco_physics_us: MuJoCo's own mj_step
+    calls of one tick alone."""
+    import mujoco
+
+    from .plants import PlantSpec
+    g = lib.gait(gait)
+    settings = StepSettings.from_params(params, g.step_duration, mode=SimMode.SAMPLED)
+    ticks = g.step_duration * params.control.control_rate
+    out = {}
+    rigid = bench_sampled(params, lib, gait)["sampled_tick_us"]
+    for engine in ("mujoco", "mujoco-pinned"):
+        sim = Simulator.from_params(params, PlantSpec(engine))
+        plant = sim.plant(settings)
+        start = g.engines.get("mujoco", {}).get("fixed_point", g.x_star) \
+            if engine == "mujoco" else g.x_star
+
+        def one_step():
+            x_plus = sim.start(start, settings).x_plus
+            sim.walk_step(x_plus, lambda x: event_output(x, g.x_star, np.zeros(NU)), settings)
+        med, _ = _median_time(one_step, 5)
+        key = engine.replace("-", "_")
+        out[f"{key}_tick_us"] = 1e6 * med / ticks
+        out[f"{key}_tick_over_rigid"] = 1e6 * med / ticks / rigid
+        if engine == "mujoco":
+            n = int(round(1.0 / params.control.control_rate / params.mujoco.timestep))
+            m, d = plant.m, plant.d
+            t, _ = _median_time(lambda: [mujoco.mj_step(m, d) for _ in range(100 * n)], 5)
+            out["mujoco_physics_us"] = 1e6 * t / 100
+    return out
+
+
+def bench_model_error(params, lib: GaitLibrary) -> dict:
+    """model_error_sweep_s: the torso-mass sweep of gait 1 from -30 % to +30 % in 13 points
+    for K1, K4 and adaptive (the default 8 seeded starts at 0.03 rad/s, 40 steps at most),
+    in parallel."""
+    from .model_error import parse_axes, sweep
+    t0 = time.perf_counter()
+    data = sweep(params, lib, "gait1", ["K1", "K4", "adaptive"],
+                 parse_axes(["m3=-0.3:0.3:13"]))
+    return {"model_error_sweep_s": time.perf_counter() - t0,
+            "model_error_sweep_walks": sum(c["samples"] for cells in data["by_policy"].values()
+                                           for c in cells)}
+
+
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine()}
@@ -173,7 +220,8 @@ BENCHES: dict[str, Callable] = {
     "step": bench_step, "sampled": bench_sampled, "jacobian": bench_jacobian,
     "simulate": bench_simulate, "transition": bench_transition,
     "gait_design": bench_gait_design, "tradeoff": bench_tradeoff,
-    "robustness": bench_robustness, "gait_add": bench_gait_add,
+    "robustness": bench_robustness, "gait_add": bench_gait_add, "mujoco": bench_mujoco,
+    "model_error": bench_model_error,
 }
 GROUPS = tuple(BENCHES)
 

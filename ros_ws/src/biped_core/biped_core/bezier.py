@@ -54,7 +54,8 @@ class Bezier:
 
 
 def bezier_between(x_plus: np.ndarray, x_minus: np.ndarray) -> Bezier:
-    """Cubic Bezier from the initial state x^+ to the final state x^- (docs/model.md, check 2).
+    """Cubic Bezier of eq. (9) from the initial state x^+ to the final state x^- (docs/model.md,
+    check 2).
 
     alpha_0 = qa^+, alpha_1 = qa^+ + (theta_f - theta_ini)/3 * dqa^+/dtheta^+,
     alpha_2 = qa^- - (theta_f - theta_ini)/3 * dqa^-/dtheta^-, alpha_3 = qa^-,

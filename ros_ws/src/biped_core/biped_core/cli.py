@@ -13,6 +13,7 @@ import os
 import sys
 
 from . import commands as C
+from . import study_commands as S
 from .errors import BipedError, ComputationError
 from .modes import Engine, SimMode
 from .paths import paper_experiment
@@ -173,15 +174,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="end the walk at the first step that breaks a physical constraint")
     _plant(p)
 
-    p = _sub(sub, "reproduce", C.reproduce, "the paper's tables and figures next to ours")
+    p = _sub(sub, "reproduce", S.reproduce, "the paper's tables and figures next to ours")
     p.add_argument("--out", required=True, help="folder for the tables and figures")
     p.add_argument("--readme", help="also write the table into this README's reproduction block")
 
-    p = _sub(sub, "report", C.report, "a run's report from its MCAP log alone", library=False)
+    st = sub.add_parser("study", help="the studies of the README beyond the paper's")\
+        .add_subparsers(dest="study", required=True)
+    p = _sub(st, "engines", S.study, "gait 1's experiment and the demo's transition on the "
+             "rigid engine and on MuJoCo, side by side")
+    p.add_argument("--out", required=True, help="folder for engines.md and engines.json")
+    p.add_argument("--readme", help="also write the table into this README's engines block")
+    p = _sub(st, "model-error", S.study, "the model error, noise and delay that gait 1's "
+             "experiment and the demo's transition tolerate, per policy")
+    p.add_argument("--out", required=True, help="folder for model-error.md, .json and .png")
+    p.add_argument("--readme", help="also write the table into this README's model-error "
+                                    "block")
+
+    p = _sub(sub, "report", S.report, "a run's report from its MCAP log alone", library=False)
     p.add_argument("log", help="the run's run.mcap")
     p.add_argument("--out", required=True, help="folder for the report")
 
-    p = _sub(sub, "robustness", C.robustness_cmd, "the basin of attraction of a gait (or of "
+    p = _sub(sub, "robustness", S.robustness_cmd, "the basin of attraction of a gait (or of "
              "every gait: --gait all, the atlas), or a map over model error")
     p.add_argument("--gait", required=True, help="a gait of the library, or all")
     p.add_argument("--policy", nargs="+", default=["adaptive"],
@@ -195,15 +208,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="steps per walk at most (default 30; with "
                                              "--model-error-sweep 40)")
     p.add_argument("--all-velocities", action="store_true", help="perturb dq1..dq8")
-    p.add_argument("--model-error-sweep", nargs="+", metavar="NAME RANGE",
-                   help="map over one plant deviation (NAME A:B:N, or v1,v2,...) or a grid of "
-                        "two: NAME is any of g L1 L2 W L3 m1 m2 m3 mu leg_mass leg_length "
-                        "(relative errors), noise_angle noise_rate (sigma) or delay (ticks)")
+    p.add_argument("--model-error-sweep", nargs="+", metavar="NAME=RANGE",
+                   help="map over one plant deviation (NAME A:B:N or NAME=A:B:N, or "
+                        "NAME=v1,v2,...) or a grid of two: NAME is any of g L1 L2 W L3 m1 m2 "
+                        "m3 mu leg_mass leg_length (relative errors), noise_angle noise_rate "
+                        "(sigma) or delay (ticks)")
     p.add_argument("--out", help="folder for robustness.json and .png (--gait all: atlas.*; "
                                  "--model-error-sweep: model_error.*)")
     _plant(p)
 
-    p = _sub(sub, "tradeoff", C.tradeoff, "convergence speed against control effort (Fig. 4)")
+    p = _sub(sub, "tradeoff", S.tradeoff, "convergence speed against control effort (Fig. 4)")
     p.add_argument("--gait", required=True, help="a gait of the library")
     from .tradeoff import DEFAULT_SIZES
     p.add_argument("--sizes", type=float, nargs="+", default=list(DEFAULT_SIZES),
@@ -226,9 +240,24 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def sweep_pairs(argv: list[str]) -> list[str]:
+    """``--model-error-sweep m3 -0.3:0.3:13`` as ``--model-error-sweep m3=-0.3:0.3:13``: a
+    range that starts with a minus would read as an option to argparse."""
+    from .model_error import AXES
+    out, i = [], 0
+    while i < len(argv):
+        out.append(argv[i])
+        if argv[i] == "--model-error-sweep":
+            while i + 2 < len(argv) and argv[i + 1] in AXES:
+                out.append(f"{argv[i + 1]}={argv[i + 2]}")
+                i += 2
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from .parallel import cluster, parse_cluster, set_quiet
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(sweep_pairs(sys.argv[1:] if argv is None else argv))
     try:
         spec = getattr(args, "cluster", "local")
         parse_cluster(spec)                      # a bad --cluster is refused before any work

@@ -140,7 +140,8 @@ class Controller:
         return dx[NQ:], D, H
 
     def closed_loop(self, output: Output, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(u, ddq) of the closed loop at state x; u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
+        """(u, ddq) of the closed loop of eq. (11) (eq. 22 for a transition output) at state x;
+        u = (D ddq + H)[2:] (eq. 1, B = [0; I])."""
         ddq, D, H = self._solve(output, x)
         return joint_torque(D, H, ddq), ddq
 
@@ -173,7 +174,7 @@ def closed_loop_field(x, D, H, coef, shape, kp, kd, cost):
 
 @njit(cache=True)
 def field_into(dx, x, D, H, coef, shape, kp, kd, cost):
-    """``closed_loop_field`` written into ``dx``; returns whether LgLf y was regular.
+    """``closed_loop_field`` (eq. 11) written into ``dx``; returns whether LgLf y was regular.
 
     ddq_a = h' ddtheta + w, w = h'' dth^2 - kp y - kd dy, ddtheta = -ddq1 - ddq3/2, so
     ddq_a = a + b ddq1; the unactuated rows D[0:2] ddq = -H[0:2] then give ddq1, ddq2."""

@@ -31,7 +31,8 @@ def reduced_basis(lin: Linearization, rtol: float = RANK_RTOL) -> np.ndarray:
 
 
 def dlqr_gain(lin: Linearization, Q: float, R: float, V: np.ndarray | None = None) -> np.ndarray:
-    """DLQR gain K (6 x 16) minimizing sum(dx' Q dx + beta' R beta), dx_k = A dx + F beta.
+    """The DLQR of section 3.2: the gain K (6 x 16) minimizing sum(dx' Q dx + beta' R beta),
+    dx_k = A dx + F beta.
 
     The Riccati equation is solved by scipy (``solve_discrete_are``) in the coordinates
     z = V' dx of ``reduced_basis``: A_z = V'AV, F_z = V'F, Q_z = Q I_r. The full 16-state
@@ -78,7 +79,8 @@ def dlqr_gains(lin: Linearization, feedback, reading: str = REDUCED) -> dict[str
 
 
 def closed_loop_eigenvalues(lin: Linearization, K: np.ndarray | None) -> np.ndarray:
-    """Eigenvalues of A - F K (the linearization of P_m, eq. 16), by decreasing magnitude."""
+    """Eigenvalues of A - F K (the linearization of P_m, eq. 16), by decreasing magnitude: all
+    inside the unit circle, the stability of eq. (19)."""
     M = lin.A if K is None else lin.A - lin.F @ K
     ev = np.linalg.eigvals(M)
     return ev[np.argsort(-np.abs(ev))]

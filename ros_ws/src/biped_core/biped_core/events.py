@@ -28,7 +28,8 @@ class Event:
 
 
 def step_events(model: BipedModel, settings: StepSettings) -> list[Event]:
-    """Impact (unless ``settings.impact`` is off), the two falls, and ``theta_stop``."""
+    """The events of a step of eq. (5): the impact on the switching surface S (unless
+    ``settings.impact`` is off), the two falls, and ``theta_stop``."""
     def ground(x: np.ndarray) -> float:
         p = model.swing_foot(x[:NQ])
         return float(p[2] + max(0.0, -p[0]))

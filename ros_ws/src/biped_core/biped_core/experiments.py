@@ -17,7 +17,8 @@ from .model import NQ, NU, NX
 from .modes import Convergence, SimMode, StepMode
 from .plants import Conditions
 from .settings import StepSettings
-from .supervisor import GaitSupervisor, WalkResult, first_below, walk
+from .supervisor import GaitSupervisor
+from .walking import WalkResult, converged_at, walk
 
 # The largest velocity perturbation a walk starts from [rad/s]: far outside every basin of
 # attraction measured here (about 1 rad/s), and still small enough for the integration.
@@ -39,7 +40,7 @@ def perturbed_state(x_ref: np.ndarray, velocity: float, perturb_all: bool = Fals
 def walk_summary(result: WalkResult, sup: GaitSupervisor, params, first: int = 5,
                  limits: C.PhysicalLimits | None = None) -> dict:
     """Per-step errors, gains, torques and the physical verdict of a walk (``limits``: the
-    plant's; by default the parameter file's).
+    plant's; by default the parameter file's), and its steps to converge (eq. 18).
 
     ``steps_to_converge`` is the first step within the convergence tolerance (to the
     reference on the design model; the step-to-step change on a plant with an orbit of its
@@ -49,8 +50,8 @@ def walk_summary(result: WalkResult, sup: GaitSupervisor, params, first: int = 5
     errs = result.errors(sup.reference)
     changes = result.changes()
     verdict = result.verdict(limits or C.PhysicalLimits.from_params(params))
-    conv = first_below(result.settle_values(sup.convergence, sup.reference),
-                       sup.convergence_tol)
+    conv = converged_at(result.settle_values(sup.convergence, sup.reference),
+                        sup.convergence_tol, sup.convergence)
     steps = result.steps
     head = steps[:first]
     per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
@@ -173,7 +174,7 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     errs = [float(np.linalg.norm(s.x_minus - tgt_ref)) for s in after]
     summary = walk_summary(result, sup, params, limits=limits)
     settle = errs if sup.convergence == Convergence.REFERENCE else result.changes()[k0:]
-    conv = first_below(settle, sup.convergence_tol)
+    conv = converged_at(settle, sup.convergence_tol, sup.convergence)
     switches = [i for i, pl in enumerate(plans_after)
                 if pl.gait != (plans_after[i - 1].gait if i else source)]
     win = after[:(switches[-1] if switches else 0) + 1 + window]

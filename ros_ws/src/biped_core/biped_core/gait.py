@@ -16,7 +16,7 @@ from .settings import StepSettings
 
 
 def zero_dynamics_values(x: np.ndarray) -> np.ndarray:
-    """[q2, theta_dot, dq2]: the quantities of the final-state constraint (26).
+    """[q2, theta_dot, dq2]: the quantities of the final-state constraint, eq. (26).
 
     Eq. (26) prints theta(t_f) in the middle slot; theta(t_f) = (theta_f)_1 by the
     definition of t_f, so the constraint would be void there. We read it as theta_dot.
@@ -33,11 +33,11 @@ class GaitCheck:
 
     @property
     def step_length(self) -> float:
-        return float(self.impact.swing_foot[0])
+        return self.impact.step_length
 
     @property
     def step_width(self) -> float:
-        return float(abs(self.impact.swing_foot[1]))
+        return self.impact.step_width
 
 
 def nominal_step(sim: Simulator, x_star: np.ndarray, settings: StepSettings,

@@ -81,7 +81,7 @@ class GaitEvaluation:
 
 
 def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec) -> GaitEvaluation:
-    """Cost and constraints of the gait whose desired final state is ``z``.
+    """Cost J of eq. (10) and constraints of the gait whose desired final state is ``z``.
 
     Periodicity of the hybrid zero dynamics: with h_d built from Delta(z) and z, the output
     is zero along the step, so the step returns to z exactly when it ends with z's q2,

@@ -100,7 +100,8 @@ class Simulator:
 
     # ---- one step --------------------------------------------------------------------
     def simulate_step(self, x_plus, output: Output, settings: StepSettings) -> StepRecord:
-        """Integrate one step of the closed loop from x^+ until impact or a fall."""
+        """Integrate one step of the hybrid closed loop (eq. 5) from x^+ until impact (the
+        switching surface S) or a fall."""
         x_plus = as_state(x_plus, "initial state")
         if settings.mode == SimMode.SAMPLED:
             plant = self.plant(settings)
@@ -192,21 +193,26 @@ class Simulator:
         return self.model.impact(as_state(x_minus0, "initial state"))
 
     def walk_step(self, x_plus: np.ndarray, output_of: Callable[[np.ndarray], Output],
-                  settings: StepSettings) -> tuple[StepRecord, Output]:
+                  settings: StepSettings, rebuild: bool = True) -> tuple[StepRecord, Output]:
         """The next step of a walk started with ``start``: (its record, its output). The
         output is built by ``output_of`` from the step's first state as the controller
-        measures it; in the sampled mode the plant goes on from where the last step left
-        it (an engine's state is more than the model's 16 numbers)."""
+        measures it, and again where the plant's impact has resolved (unless ``rebuild``
+        is off); in the sampled mode the plant goes on from where the last step left it (an
+        engine's state is more than the model's 16 numbers)."""
         if settings.mode != SimMode.SAMPLED:
             out = output_of(x_plus)
             return self.simulate_step(x_plus, out, settings), out
         plant = self.plant(settings)
         out = output_of(self.sensor.measure(plant.x))
-        return self._ticks(plant, out), out
+        return self._ticks(plant, out, output_of if rebuild else None), out
 
-    def _ticks(self, plant: TickPlant, output: Output) -> StepRecord:
-        """The step on the plant: the torque of the measured state, held one tick."""
+    def _ticks(self, plant: TickPlant, output: Output, output_of=None) -> StepRecord:
+        """The step on the plant: the torque of the measured state, held one tick; the
+        output built again (``output_of``) at the tick the plant's impact has resolved
+        at, if that is not the step's first (``TickPlant.impact_settled``)."""
         while True:
+            if output_of is not None and plant.step_time > 0.0 and plant.impact_settled():
+                output = output_of(self.sensor.measure(plant.x))
             try:
                 u = self.controller.torque(output, self.sensor.measure(plant.x))
             except np.linalg.LinAlgError as exc:

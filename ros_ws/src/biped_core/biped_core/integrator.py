@@ -156,9 +156,9 @@ def plant_stage(s, K, ys, y, h, ddq, rtol, atol):
 
 
 class ClosedLoopDOP853(DOP853):
-    """scipy's DOP853 on the closed loop of ``controller`` with ``output`` (with ``cost``,
-    the state has a 17th entry, the running cost of eq. 10). ``fun`` is the same closed loop
-    as a Python callable: scipy's first step and dense output evaluate it.
+    """scipy's DOP853 on the closed loop of eq. (11) of ``controller`` with ``output`` (with
+    ``cost``, the state has a 17th entry, the running cost of eq. 10). ``fun`` is the same
+    closed loop as a Python callable: scipy's first step and dense output evaluate it.
 
     ``plant``: the plant's own model, when it is not the controller's (model error): the
     controller's torque then acts on the plant's dynamics.

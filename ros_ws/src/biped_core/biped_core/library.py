@@ -51,6 +51,9 @@ class Gait:
     # An engine's own orbit and gains (``engine_gains``): engine -> {control_rate,
     # fixed_point, residual, gains, eigenvalues, ...}
     engines: dict[str, dict] = field(default_factory=dict)
+    # An engine's orbit with an offset beta* of the end coefficients (``orbit_search``): the
+    # event-based step walks beta* - K dx. None: no offset (the design model's orbits).
+    beta_offset: np.ndarray | None = None
 
     def engine_entry(self, engine: str, control_rate: float) -> dict | None:
         """The engine's own orbit and gains at this control rate, if the library has them."""
@@ -135,8 +138,16 @@ class GaitLibrary:
         gaits = {}
         for n, g in self.gaits.items():
             own = g.engine_entry(engine, control_rate)
-            gaits[n] = replace(g, gains=own["gains"]) if own else g
+            offset = own.get("beta_offset") if own else None
+            gaits[n] = replace(g, gains=own["gains"], beta_offset=offset if offset is not None
+                               and np.any(offset) else None) if own else g
         return GaitLibrary(gaits, self.transitions, self.notes, self.path)
+
+    def stale_engine_entries(self, engine: str, made_with: str) -> list[str]:
+        """The gaits whose orbit on ``engine`` was computed from other settings than those
+        whose hash is ``made_with`` (``engine_gains.made_with``)."""
+        return [n for n, g in self.gaits.items() if str(engine) in g.engines and
+                g.engines[str(engine)].get("made_with") != made_with]
 
     def gains_source(self, engine: str, control_rate: float) -> dict[str, str]:
         """Whose gains each gait walks with on ``engine``: the engine's own or the design
@@ -146,26 +157,17 @@ class GaitLibrary:
 
 
 # ---- parsing ----------------------------------------------------------------------------------
-def _vector(value: Any, size: int, where: str) -> np.ndarray:
+def _array(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
+    """A finite array of ``shape`` (a vector of shape[0] numbers or a matrix), or ConfigError."""
+    what = f"{shape[0]} numbers" if len(shape) == 1 else f"a {shape[0]}x{shape[1]} matrix"
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where}: expected {size} numbers") from None
-    if arr.shape != (size,):
-        raise ConfigError(f"{where}: expected {size} numbers, got shape {arr.shape}")
+        raise ConfigError(f"{where}: expected {what}") from None
+    if arr.shape != shape:
+        raise ConfigError(f"{where}: expected {what}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ConfigError(f"{where}: contains NaN or infinite values")
-    return arr
-
-
-def _matrix(value: Any, shape: tuple[int, int], where: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: expected a {shape[0]}x{shape[1]} matrix") from None
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{where}: expected a finite {shape[0]}x{shape[1]} matrix, "
-                          f"got shape {arr.shape}")
     return arr
 
 
@@ -192,31 +194,33 @@ def _parse_gait(name: str, doc: Any, where: str) -> Gait:
     cw = f"{where}.computed"
     gains = {}
     for gname, K in (comp.get("gains") or {}).items():
-        gains[str(gname)] = _matrix(K, (NU, NX), f"{cw}.gains.{gname}")
+        gains[str(gname)] = _array(K, (NU, NX), f"{cw}.gains.{gname}")
     published = doc.get("published") or {}
     sampled = dict(comp.get("sampled") or {})
     if sampled:
-        sampled["fixed_point"] = _vector(_require(sampled, "fixed_point", f"{cw}.sampled"),
-                                         NX, f"{cw}.sampled.fixed_point")
+        sampled["fixed_point"] = _array(_require(sampled, "fixed_point", f"{cw}.sampled"),
+                                        (NX,), f"{cw}.sampled.fixed_point")
         sampled["control_rate"] = number_field(sampled, "control_rate", f"{cw}.sampled")
     if source == "published":
-        _vector(_require(published, "x_minus", f"{where}.published"), NX,
-                f"{where}.published.x_minus")
+        _array(_require(published, "x_minus", f"{where}.published"), (NX,),
+               f"{where}.published.x_minus")
     engines = {}
     for ename, e in (comp.get("engines") or {}).items():
         ew = f"{cw}.engines.{ename}"
         if not isinstance(e, dict):
             raise ConfigError(f"{ew}: expected a mapping")
         e = dict(e)
-        e["fixed_point"] = _vector(_require(e, "fixed_point", ew), NX, f"{ew}.fixed_point")
+        e["fixed_point"] = _array(_require(e, "fixed_point", ew), (NX,), f"{ew}.fixed_point")
         e["control_rate"] = number_field(e, "control_rate", ew)
-        e["gains"] = {str(k): _matrix(K, (NU, NX), f"{ew}.gains.{k}")
+        e["gains"] = {str(k): _array(K, (NU, NX), f"{ew}.gains.{k}")
                       for k, K in (_require(e, "gains", ew) or {}).items()}
+        if e.get("beta_offset") is not None:
+            e["beta_offset"] = _array(e["beta_offset"], (NU,), f"{ew}.beta_offset")
         engines[str(ename)] = e
     return Gait(
         name=name, source=source,
-        x_star=_vector(_require(comp, "x_star", cw), NX, f"{cw}.x_star"),
-        x_plus=_vector(_require(comp, "x_plus", cw), NX, f"{cw}.x_plus"),
+        x_star=_array(_require(comp, "x_star", cw), (NX,), f"{cw}.x_star"),
+        x_plus=_array(_require(comp, "x_plus", cw), (NX,), f"{cw}.x_plus"),
         residual=number_field(comp, "residual", cw),
         step_length=_positive(comp, "step_length", cw),
         step_width=number_field(comp, "step_width", cw),
@@ -253,7 +257,7 @@ def parse_library(doc: Any, path: str = "<library>") -> GaitLibrary:
             if g not in gaits:
                 raise ConfigError(f"{where}: refers to unknown gait {g!r}")
         transitions[(src, dst)] = TransitionParams(
-            src, dst, _vector(_require(t, "xi", where), NU, f"{where}.xi"),
+            src, dst, _array(_require(t, "xi", where), (NU,), f"{where}.xi"),
             {k: v for k, v in t.items() if k not in ("from", "to", "xi")})
     counts = doc.get("counts")
     if counts is not None:

@@ -187,3 +187,45 @@ def read_log(path: str | Path, decode: bool = True,
                        "message_encoding": ch.message_encoding, "metadata": dict(ch.metadata)}
             for ch in channels.values()}
     return Log(str(p), out, info, not damage, profile, damage, dict(counts))
+
+
+REORDER_WINDOW_NS = 10 * 10 ** 9     # [ns] how far a message may follow later ones in a file
+
+
+def stream_messages(path: str | Path, topics: Collection[str] | None = None):
+    """The messages of a log in log-time order, one at a time and without keeping them:
+    (topic, schema name, log time [ns], CDR bytes). The recorder writes each topic in
+    arrival order; a message may follow messages of a later log time in the file by less than
+    ``REORDER_WINDOW_NS`` (a recorder lags by a few seconds at most), which a heap of that
+    window puts in order. Reading stops at the first damage (``read_log`` says what)."""
+    import heapq
+
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    schemas: dict[int, str] = {}
+    channels: dict[int, Channel] = {}
+    heap: list = []
+    n = 0
+    with open(path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, validate_crcs=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    ch = channels.get(rec.channel_id)
+                    if ch is None or (topics is not None and ch.topic not in topics):
+                        continue
+                    n += 1
+                    heapq.heappush(heap, (rec.log_time, n, ch.topic, schemas.get(ch.schema_id, ""),
+                                          rec.data))
+                    while heap and heap[0][0] < rec.log_time - REORDER_WINDOW_NS:
+                        t, _, topic, schema, data = heapq.heappop(heap)
+                        yield topic, schema, t, data
+        except Exception:            # noqa: BLE001 - damage: what precedes it is replayed
+            pass
+    while heap:
+        t, _, topic, schema, data = heapq.heappop(heap)
+        yield topic, schema, t, data

@@ -87,6 +87,19 @@ def physical_joints(q: np.ndarray, dq: np.ndarray, u: np.ndarray | None, stance:
     return (q * sign)[idx], (dq * sign)[idx], effort[idx]
 
 
+def relabel_torque(u: np.ndarray, old: int, new: int) -> np.ndarray:
+    """The torque ``u`` of the model convention of stance ``old``, as the same torques of
+    the physical joints in the convention of stance ``new``: what a drive that holds each
+    joint's torque across an impact applies in the next step."""
+    if old == new:
+        return u
+    _, _, phys = physical_joints(np.zeros(NQ), np.zeros(NQ), u, old)
+    sign = np.diag(MIRROR_Q) if new == STANCE_LEFT else np.ones(NQ)
+    effort = np.zeros(NQ)
+    effort[list(_PHYSICAL_INDEX[new])] = phys
+    return (effort * sign)[2:]
+
+
 def to_model_axes(v: np.ndarray, stance: int) -> np.ndarray:
     """A world vector in the model's axes: with the left leg in stance, y is mirrored."""
     v = np.asarray(v, dtype=float)
@@ -168,6 +181,16 @@ class ImpactResult:
     def kinetic_energy_ratio(self) -> float:
         return self.kinetic_energy_after / self.kinetic_energy_before
 
+    @property
+    def step_length(self) -> float:
+        """The swing foot's x at the impact [m]."""
+        return float(self.swing_foot[0])
+
+    @property
+    def step_width(self) -> float:
+        """|the swing foot's y| at the impact [m]."""
+        return float(abs(self.swing_foot[1]))
+
 
 class BipedModel:
     """Pinocchio models of the single-support phase and of the extended impact model.
@@ -213,7 +236,8 @@ class BipedModel:
         return pin.nonLinearEffects(self.ss, self.ss_data, q, dq).copy()
 
     def dynamics_terms(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(D, H) in one call; the arrays are Pinocchio's buffers, valid until the next call."""
+        """(D, H) of eq. (1) in one call; the arrays are Pinocchio's buffers, valid until the
+        next call."""
         ss, data = self.ss, self.ss_data
         return pin.crba(ss, data, q), pin.nonLinearEffects(ss, data, q, dq)
 
@@ -268,8 +292,8 @@ class BipedModel:
         return np.vstack([J[:3], yaw_row])
 
     def impact(self, x_minus: np.ndarray) -> ImpactResult:
-        """Impact (eq. 3) at x^-, then relabeling and the symmetry Psi: x^+ = Delta(x^-), with
-        the impulses, energies and lift-off velocity of the impact."""
+        """Impact (eq. 3) at x^-, then relabeling (eq. 4) and the symmetry Psi: x^+ =
+        Delta(x^-), with the impulses, energies and lift-off velocity of the impact."""
         x_minus = as_state(x_minus, "pre-impact state")
         q, dq = x_minus[:NQ], x_minus[NQ:]
         qe = np.concatenate([np.zeros(4), q])

@@ -63,11 +63,13 @@ def parse_range(text: str, name: str) -> list[float]:
 
 
 def parse_axes(items: list[str]) -> list[tuple[str, list[float]]]:
-    """``[NAME, RANGE]`` or ``[NAME, RANGE, NAME, RANGE]`` as (name, values) axes."""
-    if len(items) not in (2, 4):
-        raise InputError("--model-error-sweep takes NAME RANGE, or two of them for a grid")
+    """``[NAME=RANGE]`` or ``[NAME=RANGE, NAME=RANGE]`` (a grid) as (name, values) axes."""
+    if len(items) not in (1, 2) or not all("=" in item for item in items):
+        raise InputError("--model-error-sweep takes NAME=RANGE (RANGE: A:B:N or v1,v2,...), "
+                         "or two of them for a grid")
     axes = []
-    for name, rng in zip(items[::2], items[1::2]):
+    for item in items:
+        name, rng = item.split("=", 1)
         if name not in AXES:
             raise InputError(f"--model-error-sweep: unknown axis {name!r}; expected one of "
                              f"{', '.join(AXES)}")

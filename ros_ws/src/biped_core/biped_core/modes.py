@@ -2,7 +2,7 @@
 travel through JSON, YAML and ROS parameters unchanged)."""
 from __future__ import annotations
 
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 
 
 class SimMode(StrEnum):
@@ -41,6 +41,29 @@ class Phase(StrEnum):
     WALKING = "walking"          # on a gait, no transition under way
     WAITING = "waiting"          # accepted, waiting for convergence to start the next hop
     CONVERGING = "converging"    # a transition step walked, converging to the new gait
+
+
+class StepEnd(StrEnum):
+    """How a step of the plant ends (besides a fall's reason, which says why)."""
+
+    IMPACT = "impact"            # the swing foot reached the switching surface
+    THETA_STOP = "theta_stop"    # theta reached a set value (a virtual continuation)
+    FALL = "fall"                # the robot fell (``TickResult.reason`` says why)
+
+
+class RunStatus(IntEnum):
+    """The simulator's status of a run: the constants of biped_interfaces/SimStatus (a test
+    checks that the two agree), for code that reads them without ROS."""
+
+    IDLE = 0
+    RUNNING = 1
+    FALLEN = 2
+    CONSTRAINT_VIOLATED = 3
+    LOCKSTEP_TIMEOUT = 4
+    STEP_LIMIT = 5
+    PAUSED = 6
+    FAULT = 7
+    FOREIGN_TRAFFIC = 8
 
 
 class Baseline(StrEnum):

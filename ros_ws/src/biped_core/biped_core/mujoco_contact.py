@@ -7,16 +7,23 @@
   x^- is the state there, before MuJoCo has applied any contact force to that foot;
 * the step ends there and the next starts at once, its tick grid from the touchdown: its
   first state is the touchdown state seen from the new stance foot (the pre-impact
-  velocities), from which the controller builds the output of eq. (12) as it always does;
-* the controller keeps running while MuJoCo resolves the impact over the first ms of the
-  new step (its torque is never zeroed);
-* the impact ends when the old stance foot leaves the ground (lift-off): its duration, the
-  lift-off velocity, the impulse on the new stance foot and the settled state there are
-  reported with the step the impact began (``StepRecord.info``), and the lift-off velocity
-  is that step's lift-off constraint.
+  velocities), from which the controller builds an output of eq. (12) for the first tick;
+* the controller keeps running while MuJoCo resolves the impact (its torque is never
+  zeroed); the impact ends when the old stance foot leaves the ground (lift-off), and at
+  the first tick after it (``impact_settled``) the controller builds the output of eq. (12)
+  again, from the actual post-impact state, the x+ that eq. (12) asks for. (Built only from
+  the touchdown state, with the pre-impact velocities, the output's first error drives a
+  21.6 N m spike on gait 2 and its stance foot hops 26 ms later);
+* the impact's duration, the lift-off velocity, the impulse on the new stance foot and the
+  settled state are reported with the step the impact began (``StepRecord.info``), and the
+  lift-off velocity is that step's lift-off constraint.
 
 The physical verdict uses MuJoCo's own contact forces: the stance foot's lowest normal
-force and highest friction ratio over every substep after the touchdown instant, the
+force, as the mean over each control tick (the sampling of the force in the design model's
+verdict; the soft contact lets a loaded foot creep out of the ground by nanometres and drop
+its contact for a single 0.2 ms substep, which is counted, ``stance_contact_gaps``, but is
+no lift-off of the foot), its highest friction ratio over every substep after the touchdown
+instant, the
 swing foot's lowest height (its sphere's) between lift-off and touchdown, the slip of the
 stance foot's contact point and its turn (the yaw q0) over the step.
 """
@@ -37,11 +44,17 @@ from .mujoco_map import StateMap
 from .plant import TickPlant
 from .records import IMPACT, StepRecord
 
+# The carry: what MuJoCo's state holds at a touchdown beyond the model's x^- (``_carry``),
+# and its sign on a left stance (the model's axes are mirrored there).
+CARRY = 4
+CARRY_MIRROR = np.array([1.0, -1.0, 1.0, -1.0])
+
 
 class ContactPlant(TickPlant):
     """A free-floating robot on MuJoCo's soft contact (the impact protocol above)."""
 
     engine = "mujoco"
+    carry_size = CARRY
 
     def __init__(self, params, settings, limits, actuators=None):
         mj = params.require_mujoco()
@@ -60,26 +73,75 @@ class ContactPlant(TickPlant):
 
     # ---- placing the robot ---------------------------------------------------------------
     def _forward(self) -> None:
+        """Positions, frames and velocities of the current qpos, qvel (what ``model_state``
+        and the Jacobians read; ``mj_comPos`` gives the latter their cdof)."""
         mujoco.mj_kinematics(self.m, self.d)
+        mujoco.mj_comPos(self.m, self.d)
         mujoco.mj_comVel(self.m, self.d)
+
+    def _clear(self) -> None:
+        """MuJoCo's data as new: above all the contact solver's warm start, which otherwise
+        carries the last run's forces into the first solve of the next, so that a step from
+        a reset would depend on what was simulated before it."""
+        mujoco.mj_resetData(self.m, self.d)
 
     def place_at_touchdown(self, x_minus: np.ndarray, stance: int) -> None:
         """The robot at the pre-impact state x^- of a step on ``stance``, its swing foot
-        touching the ground (``touchdown_depth`` inside it), its stance foot at rest."""
+        touching the ground (``touchdown_depth`` inside it), its stance foot at rest. Nothing
+        of an earlier run is kept (``_clear``)."""
+        self._clear()
         self.map.set_state(self.d, x_minus, stance)
         self.d.qpos[2] -= self.map.foot_distance(self.d, self.map.side(1 - stance)) + self.depth
         mujoco.mj_forward(self.m, self.d)
 
     def _start(self, x0: np.ndarray) -> ImpactResult:
         self.place_at_touchdown(x0, STANCE_LEFT)     # step 0 stands on the left leg
+        carry, self.start_carry = self.start_carry, None
+        if carry is not None:
+            self._apply_carry(STANCE_LEFT, carry)
         if not np.all(np.isfinite(self.d.qpos)):
             raise InputError("this initial state cannot be placed on the ground")
         return self._touchdown_impact(x0, STANCE_RIGHT)
+
+    # ---- what MuJoCo's state holds beyond the model's ----------------------------------------
+    def _carry(self, stance: int) -> np.ndarray:
+        """The old stance foot's motion at a touchdown that the model's x^- does not hold (it
+        pins that foot): its sphere's velocity and its spin rate about the vertical, in the
+        model's axes of ``stance`` (its heading; mirrored on the left)."""
+        side = self.map.side(stance)
+        J, Jr = np.zeros((3, self.m.nv)), np.zeros((3, self.m.nv))
+        mujoco.mj_jacGeom(self.m, self.d, J, Jr, self.map.foot[side])
+        v, w = J @ self.d.qvel, Jr @ self.d.qvel
+        yaw = self._shin_yaw(side)
+        c, s = math.cos(yaw), math.sin(yaw)
+        e = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2], w[2]])
+        return e * CARRY_MIRROR if stance == STANCE_LEFT else e
+
+    def _apply_carry(self, stance: int, carry: np.ndarray) -> None:
+        """Give the robot placed at a touchdown the old stance foot's motion ``carry``
+        (``_carry``'s axes) as a rigid motion of the whole robot: a velocity and a spin about
+        the vertical through that foot. The model's state does not change."""
+        de = np.asarray(carry, float) - self._carry(stance)
+        if stance == STANCE_LEFT:
+            de = de * CARRY_MIRROR
+        side = self.map.side(stance)
+        yaw = self._shin_yaw(side)
+        c, s = math.cos(yaw), math.sin(yaw)
+        d = self.d
+        arm = d.qpos[:3] - d.geom_xpos[self.map.foot[side]]
+        spin = np.array([0.0, 0.0, de[3]])
+        d.qvel[:3] += np.array([c * de[0] - s * de[1], s * de[0] + c * de[1], de[2]]) + \
+            np.cross(spin, arm)
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, d.qpos[3:7])
+        d.qvel[3:6] += R.reshape(3, 3).T @ spin        # the free joint's rate: local axes
+        mujoco.mj_forward(self.m, d)
 
     def _set_state(self, x: np.ndarray) -> None:
         """The robot standing on its stance foot at the post-impact state x, the foot just
         touching the ground (MuJoCo settles its contact in the first ms), the swing foot
         wherever x puts it."""
+        self._clear()
         self.map.set_state(self.d, x, self.stance)
         self.d.qpos[2] -= self.map.foot_distance(self.d, self.map.side(self.stance)) + self.depth
         mujoco.mj_forward(self.m, self.d)
@@ -105,6 +167,8 @@ class ContactPlant(TickPlant):
         if self.step == 0:
             return                                  # no robot yet
         self._fn_min, self._ratio_max = math.inf, 0.0
+        self._fn_tick = self._tick_time = 0.0       # the normal impulse and time of the tick
+        self._gaps = 0                              # substeps with no stance contact force
         self._slip = 0.0
         self._lifted_at: float | None = None
         self._liftoff_v = math.nan
@@ -113,6 +177,7 @@ class ContactPlant(TickPlant):
         self._swing_min = math.inf
         self._zsw: list[float] = []
         self._elapsed = 0.0
+        self._settled_tick = -1                 # until the old stance foot lifts off
         self._forward()
         self._yaw0 = self.map.model_state(self.d, self.stance)[1]
 
@@ -146,7 +211,9 @@ class ContactPlant(TickPlant):
         stance, swing = self.map.side(self.stance), self.map.side(1 - self.stance)
         fs = forces.get(stance, np.zeros(3))
         if self._elapsed > 0.0:                     # not the touchdown instant itself
-            self._fn_min = min(self._fn_min, float(fs[2]))
+            self._fn_tick += float(fs[2]) * h
+            self._tick_time += h
+            self._gaps += fs[2] <= 0.0
             if fs[2] > 0.0:
                 self._ratio_max = max(self._ratio_max, math.hypot(fs[0], fs[1]) / fs[2])
         self._slip += self._slip_speed(stance, saved[1]) * h
@@ -155,11 +222,18 @@ class ContactPlant(TickPlant):
                 self._impulse += fs * h
             else:
                 self._lifted_at = self._elapsed
+                self._settled_tick = self._tick + 1     # the next tick's state is x+
                 J = np.zeros((3, self.m.nv))
                 mujoco.mj_jacSite(self.m, self.d, J, None, self.map.site[swing])
                 self._liftoff_v = float((J @ saved[1])[2])
                 self._settled = self._saved_state(saved)
         self._elapsed += h
+
+    def _close_tick(self) -> None:
+        """The tick's mean normal force of the stance foot joins the step's lowest."""
+        if self._tick_time > 0.0:
+            self._fn_min = min(self._fn_min, self._fn_tick / self._tick_time)
+        self._fn_tick = self._tick_time = 0.0
 
     def _saved_state(self, saved) -> np.ndarray:
         here = self.sub.save()
@@ -171,7 +245,10 @@ class ContactPlant(TickPlant):
 
     def _heading(self) -> float:
         """The physical stance shin's yaw in the world [rad]."""
-        R = self.d.xmat[self.map.shin[self.map.side(self.stance)]].reshape(3, 3)
+        return self._shin_yaw(self.map.side(self.stance))
+
+    def _shin_yaw(self, side: str) -> float:
+        R = self.d.xmat[self.map.shin[side]].reshape(3, 3)
         return math.atan2(R[1, 0], R[0, 0])
 
     def _ahead(self) -> bool:
@@ -194,6 +271,7 @@ class ContactPlant(TickPlant):
             warning = sub.step()
             if warning:
                 self._forward()
+                self._close_tick()
                 return grf, self.step_time, x0, f"integration failed: MuJoCo: {warning}"
             self._record_substep(saved, sub.h)
             grf = self._model_axes(self._foot_forces().get(self.map.side(self.stance),
@@ -205,11 +283,14 @@ class ContactPlant(TickPlant):
             if self._lifted_at is not None and dist < -self.depth and self._ahead():
                 sub.locate(saved, lambda: self._distance(swing) + self.depth, sub.h)
                 self._forward()
+                self._close_tick()
                 x = self.map.model_state(d, self.stance)[0]
+                self.touchdown_carry = self._carry(self.stance)
                 return grf, t0 + k * sub.h + (d.time - saved[3]), x, IMPACT
             if self._lifted_at is not None and dist > 0.0:
                 self._swing_min = min(self._swing_min, dist)
         self._forward()
+        self._close_tick()
         x1 = self.map.model_state(d, self.stance)[0]
         falls = [ev.name for ev, g in zip(events, g0) if g > 0.0 >= ev.g(x1)]
         return grf, t0 + self.dt, x1, (falls[0] if falls else None)
@@ -242,7 +323,8 @@ class ContactPlant(TickPlant):
         rec.info = {"impact_duration": self._lifted_at, "liftoff_velocity": self._liftoff_v,
                     "impact_impulse": self._impulse.tolist(),
                     "settled_state": None if self._settled is None else self._settled.tolist(),
-                    "stance_slip": self._slip, "stance_yaw": rec.measured[C.STANCE_YAW]}
+                    "stance_slip": self._slip, "stance_yaw": rec.measured[C.STANCE_YAW],
+                    "stance_contact_gaps": int(self._gaps)}
 
     # ---- the impact -------------------------------------------------------------------------
     def _touchdown_impact(self, x_minus: np.ndarray, new_stance: int) -> ImpactResult:

@@ -85,7 +85,7 @@ class StateMap:
     def model_state(self, d: mujoco.MjData, stance: int) -> tuple[np.ndarray, float]:
         """(x, q0): the model state of the robot standing on ``stance`` and the stance shin's
         yaw q0 (in the model's convention). Needs d's kinematics and velocities
-        (``mj_kinematics`` and ``mj_comVel``, or a forward pass)."""
+        (``mj_kinematics``, ``mj_comPos`` and ``mj_comVel``, or a forward pass)."""
         R, w = self.shin_frame(d, stance)
         yaw, pitch, roll = shin_angles(R)
         rates = shin_rate_map(R) @ w

@@ -34,11 +34,11 @@ from .errors import InputError
 from .events import EventCache, advance, locate
 from .integrator import RK45_STAGES, plant_stage
 from .model import NQ, NU, STANCE_RIGHT, BipedModel, ImpactResult, actuation, as_state
-from .modes import SimMode
+from .modes import SimMode, StepEnd
 from .records import IMPACT, StepRecord, build_record
 from .settings import StepSettings
 
-FALL = "fall"
+FALL = StepEnd.FALL
 
 
 @dataclass
@@ -59,9 +59,11 @@ class TickPlant:
     differ from the controller's design model). With ``limits`` each tick also judges the
     physical constraints (the ROS simulator's checks); without, the caller judges the
     step's record (the offline walks). Engines implement ``_interval``, ``_impact`` and
-    ``_start``; the rest is here."""
+    ``_start``; the rest is here. An engine whose touchdown state holds more than x^- (the
+    ``carry``) gives it as ``touchdown_carry`` and starts a reset with ``start_carry``."""
 
     engine = ""
+    carry_size = 0                      # the length of the engine's carry
 
     def __init__(self, model: BipedModel, settings: StepSettings,
                  limits: C.PhysicalLimits | None, actuators: Actuators | None = None):
@@ -74,6 +76,8 @@ class TickPlant:
         self.step = 0
         self.stance = STANCE_RIGHT
         self.x: np.ndarray | None = None
+        self.start_carry: np.ndarray | None = None      # used by the next reset, then dropped
+        self.touchdown_carry = np.zeros(self.carry_size)
         self._begin_step(np.zeros(2 * NQ), 0, STANCE_RIGHT)
 
     def configure(self, settings: StepSettings) -> None:
@@ -85,6 +89,12 @@ class TickPlant:
     @property
     def step_time(self) -> float:
         return self._tick * self.dt
+
+    def impact_settled(self) -> bool:
+        """Whether the step's impact has resolved at the current tick, for the first time: the
+        state h_e of eq. (12) is built from. The design model's impact is instantaneous: the
+        step's first tick. (MuJoCo's contact resolves it over the first ms of the step.)"""
+        return self._tick == self._settled_tick
 
     # ---- starting ------------------------------------------------------------------------
     def reset(self, x_minus0) -> ImpactResult:
@@ -111,6 +121,7 @@ class TickPlant:
         self.step = step
         self.stance = stance
         self._tick = 0
+        self._settled_tick = 0
         self._step_start = self.time
         self._evals0 = self.rhs_evals
         self._ts: list[float] = []
@@ -164,6 +175,7 @@ class TickPlant:
         res.violations += self._new(res.record.values)
         if event == IMPACT:
             res.event, res.impact = IMPACT, res.record.impact
+            self.actuators.switch_stance(self.stance, 1 - self.stance)
             self._begin_step(res.impact.x_plus, self.step + 1, 1 - self.stance)
         elif res.record.fall is None:
             res.event = event                       # theta_stop: the step ends without impact
@@ -289,7 +301,7 @@ class Plant(TickPlant):
         return grf, t_end, x_end, event
 
     def integrate_interval(self, x: np.ndarray, u: np.ndarray, t0: float, f0=None, rhs=None):
-        """Integrate the plant under constant torque u over [t0, t0 + dt].
+        """Integrate the plant (eq. 2) under constant torque u over [t0, t0 + dt].
 
         Returns (t_end, x_end, event name or None): the first of impact, theta_dot <= 0,
         hip too low (and theta_stop if set), located on the dense output. ``f0`` is the

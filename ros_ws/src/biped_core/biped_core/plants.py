@@ -21,10 +21,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from . import constraints as C
 from .actuators import Actuators
 from .errors import InputError
-from .model import BipedModel
+from .model import NQ, NU, NX, BipedModel, as_state
 from .modes import Engine, choice
 from .params import PLANT_KEYS, Params, load_overlay, plant_value, with_plant_values
 from .plant import Plant, TickPlant
@@ -101,6 +103,21 @@ class PlantSpec:
                                    "design": plant_value(params, k)} for k in PLANT_KEYS},
                 "differs": sorted(own), "torque_delay_ticks": self.delay_ticks,
                 "saturate": self.saturate, **{k: v for k, v in self.origin.items() if v}}
+
+
+def initial_state(x_ref: np.ndarray, perturbation=(), state=()) -> np.ndarray:
+    """x^-_0 of a run: a full state, or x_ref with a velocity perturbation added to dq3..dq8
+    (6 values) or dq1..dq8 (8 values). InputError for anything else."""
+    if len(state):
+        return as_state(state, "reset state")
+    x0 = np.array(x_ref, dtype=float)
+    if len(perturbation):
+        p = as_state(perturbation, "velocity perturbation", len(perturbation))
+        if len(p) not in (NU, NQ):
+            raise InputError(f"velocity perturbation: expected 6 (dq3..dq8) or 8 (dq1..dq8) "
+                             f"values, got {len(p)}")
+        x0[NX - len(p):] += p
+    return x0
 
 
 def make_plant(params: Params, spec: PlantSpec, settings: StepSettings,

@@ -77,7 +77,8 @@ class Linearization:
 def jacobians(params, x_star: np.ndarray, settings: StepSettings,
               step_x: float = JACOBIAN_STEP_X, step_beta: float = JACOBIAN_STEP_BETA
               ) -> Linearization:
-    """A = dP/dx and F = dP/dbeta at the fixed point x*, by central differences.
+    """A = dP/dx and F = dP/dbeta at the fixed point x*, by central differences: the
+    linearization the DLQR of section 3.2 is designed on.
 
     Step sizes: with the map evaluated at tolerance tau = 1e-12 (``StepSettings.strict``),
     the central-difference error is about h^2 |P'''| / 6 + tau / h, smallest near

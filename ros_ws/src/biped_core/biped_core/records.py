@@ -10,9 +10,10 @@ import numpy as np
 from . import constraints as C
 from .control import Output
 from .model import NQ, NU, BipedModel, ImpactResult
+from .modes import StepEnd
 
-IMPACT = "impact"
-THETA_STOP = "theta_stop"
+IMPACT = StepEnd.IMPACT
+THETA_STOP = StepEnd.THETA_STOP
 
 
 @dataclass

@@ -11,6 +11,7 @@ Writes ``summary.json``, ``steps.md`` (the per-step table), ``phase_portraits.pn
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -27,19 +28,16 @@ from .animation import (
 )
 from .mcaplog import Log, read_log
 from .model import BipedModel
-from .modes import StepMode
+from .modes import RunStatus, StepMode
 from .serialize import plain
-from .supervisor import first_below
+from .walking import first_below
 
 MODES = {0: "event", 1: "transition", 2: "nominal"}
-STATUS = {0: "IDLE", 1: "RUNNING", 2: "FALLEN", 3: "CONSTRAINT_VIOLATED", 4: "LOCKSTEP_TIMEOUT",
-          5: "STEP_LIMIT", 6: "PAUSED", 7: "FAULT", 8: "FOREIGN_TRAFFIC"}
-CONSTRAINT_VIOLATED = 3
 # What the report reads of a log (the rest, markers, joint states and the clock, is counted
 # but not kept; the 1 kHz topics are kept as columns (Ticks): a long run's log need not fit
 # in memory).
 REPORT_TOPICS = ("/biped/impact", "/biped/step_command", "/biped/state",
-                 "/biped/torque_command", "/biped/status")
+                 "/biped/torque_command", "/biped/status", "/biped/plant")
 
 
 def last_run(log: Log) -> int | None:
@@ -55,12 +53,17 @@ def run_messages(log: Log, topic: str, run: int | None) -> list:
 
 def impact_values(ev) -> dict[str, float]:
     """The physical-constraint values of a step, as its ImpactEvent carries them."""
+    # MuJoCo resolves an impact during the step it begins, so its step is judged on the
+    # lift-off of its start (start_liftoff_velocity), as the simulator judged it; the rigid
+    # map's is known at the step's end (liftoff_velocity).
+    lift = ev.liftoff_velocity if not math.isnan(ev.liftoff_velocity) \
+        else ev.start_liftoff_velocity
     out = {C.NORMAL_FORCE: ev.min_normal_force, C.FRICTION: ev.max_friction_ratio,
            C.SWING_FOOT: ev.min_swing_height, C.THETA_DOT: ev.min_theta_dot,
-           C.LIFTOFF: ev.liftoff_velocity, C.TORQUE: ev.peak_torque}
-    if ev.min_swing_height != ev.min_swing_height:       # NaN: no sample inside the step
-        del out[C.SWING_FOOT]
-    return out
+           C.LIFTOFF: lift, C.TORQUE: ev.peak_torque, C.SLIP: ev.stance_slip,
+           C.STANCE_YAW: ev.stance_yaw}
+    # NaN: not measured (no swing sample inside the step; slip and yaw on the rigid engines)
+    return {k: v for k, v in out.items() if not math.isnan(v)}
 
 
 def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:
@@ -83,10 +86,36 @@ def step_table(log: Log, limits: C.PhysicalLimits) -> list[dict]:
             "error_gait": nxt.gait if nxt else None,
             **C.keyed(impact_values(ev)),
             "step_length": float(ev.step_length), "step_duration": float(ev.step_duration),
+            "deadline_misses": int(ev.deadline_misses), "saturated_ticks": int(ev.saturated_ticks),
             "violations": [m.message(k) for m in C.violations(impact_values(ev), limits)],
             "time": stamp_seconds(ev), "pre_impact_state": list(ev.pre_impact_state),
         })
     return rows
+
+
+def plant_summary(msg) -> dict:
+    """What the run's plant was (its PlantInfo): the engine, every value beside the design
+    model's, the delay, saturation and lockstep."""
+    values = {n: {"plant": p, "design": d} for n, p, d in
+              zip(msg.names, msg.plant_values, msg.design_values)}
+    return {"engine": msg.engine, "parameters": values,
+            "differs": [n for n, v in values.items() if v["plant"] != v["design"]],
+            "torque_delay_ticks": int(msg.torque_delay_ticks), "saturate": bool(msg.saturate),
+            "lockstep": bool(msg.lockstep), "plant_params": msg.plant_params}
+
+
+def plant_line(plant: dict | None) -> str:
+    """The run's plant in one line."""
+    if plant is None:
+        return "plant: not in the log (a log of an earlier version)"
+    own = [f"{n} {plant['parameters'][n]['plant']:.4g} (design "
+           f"{plant['parameters'][n]['design']:.4g})" for n in plant["differs"]]
+    extra = ([f"torque delay {plant['torque_delay_ticks']} ticks"]
+             if plant["torque_delay_ticks"] else []) + \
+        (["saturation"] if plant["saturate"] else []) + \
+        ([] if plant["lockstep"] else ["free-running"])
+    return "plant: engine " + ", ".join([plant["engine"]] + (own or ["the design model's robot"])
+                                        + extra)
 
 
 def outcome_line(summary: dict) -> str:
@@ -105,17 +134,25 @@ def outcome_line(summary: dict) -> str:
     return f"the run {end} after {summary['steps']} steps, every step physically valid{tail}"
 
 
-def format_table(rows: list[dict]) -> str:
+def format_table(rows: list[dict], misses: bool = False) -> str:
+    """The per-step table (with ``misses``, the free-running deadline misses of each step)."""
+    extra = (" deadline misses |", "---:|") if misses else ("", "")
     lines = ["| step | gait | mode | gain index | ‖δx‖ after the step (to gait) | "
-             "peak torque [N m] | physically valid |", "|---:|---|---|---:|---:|---:|---|"]
+             "peak torque [N m] |" + extra[0] + " physically valid |",
+             "|---:|---|---|---:|---:|---:|" + extra[1] + "---|"]
     for r in rows:
         err = (f"{r['error_norm']:.3e} ({r['error_gait']})" if r["error_norm"] is not None
                else "-")
         ok = "yes" if not r["violations"] else "NO: " + "; ".join(
             v.split(": ", 1)[1] for v in r["violations"])
+        miss = f" {r['deadline_misses']} |" if misses else ""
         lines.append(f"| {r['step']} | {r['gait']} | {r['mode']} | {r['gain_index']} | {err} | "
-                     f"{r['peak_torque']:.3f} | {ok} |")
+                     f"{r['peak_torque']:.3f} |{miss} {ok} |")
     return "\n".join(lines)
+
+
+def free_running(summary: dict) -> bool:
+    return bool(summary.get("plant")) and not summary["plant"]["lockstep"]
 
 
 def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
@@ -183,30 +220,33 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     first = trans[0] if trans else None
     conv = None
     violations = [v for r in rows for v in r["violations"]]
-    reported = [s.reason for s in statuses if s.status == CONSTRAINT_VIOLATED]
+    reported = [s.reason for s in statuses if s.status == RunStatus.CONSTRAINT_VIOLATED]
     valid = not violations and not reported
     if first is not None and valid:
         after = [r for r in rows if r["step"] >= first and r["error_norm"] is not None]
         k = first_below([r["error_norm"] for r in after], tol, start=0)
         conv = after[k]["step"] if k is not None else None
+    plant = run_messages(log, "/biped/plant", last_run(log))
     summary = {
         "log": str(log_path), "complete": log.complete, "damage": log.damage,
+        "plant": plant_summary(plant[-1]) if plant else None,
         "message_counts": log.counts(),
         "steps": len(rows), "transition_steps": trans,
         "converged_at_step": conv, "convergence_tol": tol,
         "peak_torque": max((r["peak_torque"] for r in rows), default=None),
         "min_normal_force": min((r["min_normal_force"] for r in rows), default=None),
         "max_friction_ratio": max((r["max_friction_ratio"] for r in rows), default=None),
-        "final_status": STATUS.get(statuses[-1].status) if statuses else None,
+        "final_status": RunStatus(statuses[-1].status).name if statuses else None,
         "final_reason": statuses[-1].reason if statuses else None,
         "physically_valid": valid, "violations": violations,
         "violations_reported": reported,
-        "falls": [s.reason for s in statuses if s.status == 2],
-        "faults": [s.reason for s in statuses if s.status in (7, 8)],
+        "falls": [s.reason for s in statuses if s.status == RunStatus.FALLEN],
+        "faults": [s.reason for s in statuses
+                   if s.status in (RunStatus.FAULT, RunStatus.FOREIGN_TRAFFIC)],
         "steps_table": rows,
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
-    (out / "steps.md").write_text(format_table(rows) + "\n")
+    (out / "steps.md").write_text(format_table(rows, free_running(summary)) + "\n")
     summary["walk_gif_frames"] = _figures(log, rows, out, params, states, torques)
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     return summary

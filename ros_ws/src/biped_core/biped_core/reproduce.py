@@ -20,8 +20,8 @@ from .library import GaitLibrary, TransitionParams
 from .model import NQ
 from .paths import PAPER_RESULTS_FILE, read_yaml
 from .serialize import plain
-from .supervisor import WalkResult
 from .transition import design_xi
+from .walking import WalkResult
 
 FIG4_POLICIES = ("K1", "K4", "adaptive")
 JOINTS = ["q3 stance knee", "q4 stance hip pitch", "q5 stance hip roll", "q6 swing hip roll",

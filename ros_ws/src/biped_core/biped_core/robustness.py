@@ -14,7 +14,7 @@ from .library import GaitLibrary
 from .model import NX
 from .modes import SimMode
 from .parallel import pmap
-from .supervisor import first_below, walk
+from .walking import converged_at, walk
 
 ROBUSTNESS_SIZES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)     # perturbation sizes [rad/s]
 WALK_TOL = 1e-9                                        # integration tolerance of the walks
@@ -39,7 +39,8 @@ def start_task(task) -> dict:
     params, lib, gait, policy, steps, x0, mode, cond = task
     sim, settings, sup = walk_setup(params, lib, gait, policy, mode, WALK_TOL, None, cond)
     res = walk(sim, sup, x0, steps, settings, stop_when_converged=True)
-    conv = first_below(res.settle_values(sup.convergence, sup.reference), sup.convergence_tol)
+    conv = converged_at(res.settle_values(sup.convergence, sup.reference),
+                        sup.convergence_tol, sup.convergence)
     first = res.verdict(sim.spec.limits(params)).first
     violation = first[1].message(first[0]) if first else None
     errs, changes = res.errors(sup.reference), res.changes()

@@ -23,7 +23,8 @@ def check_policy(policy: str, gain_names: list[str]) -> str:
 
 
 class GainScheduler:
-    """Chooses K_{n_k} step by step: Algorithm 1 (``adaptive``), a fixed K_m, or none.
+    """Chooses K_{n_k} step by step: Algorithm 1 (``adaptive``), a fixed K_m, or none. It
+    switches only between stabilizing gains, and only forward (eq. 20).
 
     Reading of Algorithm 1 (as printed it would compute beta once and could only jump):
     after step k, with dx_k = x_k - x* and dx_{k-1} = x_{k-1} - x*, start at m = n_k and,
@@ -52,7 +53,9 @@ class GainScheduler:
         return self.gains[self.names[index - 1]]
 
     def beta(self, dx: np.ndarray) -> tuple[np.ndarray, int]:
-        """beta for the next step from dx = x_{k-1} - x*, updating the gain index first.
+        """beta_k = -K_{n_k} dx of eq. (15) for the next step from dx = x_{k-1} - x*, the gain
+        index n_k updated first by Algorithm 1; step after step this composes the maps of
+        eq. (21).
 
         Returns (beta, n) where n is the gain index used (0 for no feedback).
         """

@@ -25,16 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import constraints as C
 from .control import Output, event_output, nominal_output, transition_output
 from .errors import BipedError
-from .hybrid import Simulator
 from .library import GaitLibrary
-from .model import NU, NX, as_state
+from .model import NU, as_state
 from .modes import Baseline, Convergence, Phase, StepMode
-from .records import StepRecord
 from .scheduler import NO_FEEDBACK, GainScheduler, check_policy
-from .settings import StepSettings
 
 
 @dataclass(frozen=True)
@@ -128,6 +124,12 @@ class GaitSupervisor:
         """The gait's desired final state x^-, the end of its virtual constraints."""
         return self.library.gait(gait).x_star
 
+    def _offset(self, gait: str, beta: np.ndarray) -> np.ndarray:
+        """beta_k with the gait's offset beta* where its orbit has one (eq. 15 about the
+        orbit (x*, beta*) the engine walks)."""
+        offset = self.library.gait(gait).beta_offset
+        return beta if offset is None else beta + offset
+
     def _scheduler(self, gait: str, policy: str) -> GainScheduler:
         g = self.library.gait(gait)
         if policy != NO_FEEDBACK and not g.gains:
@@ -202,7 +204,8 @@ class GaitSupervisor:
 
     # ---- planning -------------------------------------------------------------------------
     def plan_step(self, x_prev) -> StepPlan:
-        """The plan of step ``next_step`` from the pre-impact state that ended the last step."""
+        """The plan of step ``next_step`` from the pre-impact state that ended the last step:
+        its output and beta_k, which make the step the closed-loop map P_{n_k} of eq. (16)."""
         x_prev = as_state(x_prev, "pre-impact state")
         k = self.next_step
         dx = x_prev - self.reference(self.gait)
@@ -219,8 +222,8 @@ class GaitSupervisor:
             if self.phase == Phase.CONVERGING and not self.hops and self.converged:
                 self.phase, self.target, self.baseline = Phase.WALKING, None, None
             beta, n = self.scheduler.beta(dx)
-            plan = StepPlan(k, self.gait, StepMode.EVENT, n, beta, self.x_desired(self.gait),
-                            None, err)
+            plan = StepPlan(k, self.gait, StepMode.EVENT, n, self._offset(self.gait, beta),
+                            self.x_desired(self.gait), None, err)
         self.next_step = k + 1
         self.last_mode = plan.mode
         return plan
@@ -240,7 +243,8 @@ class GaitSupervisor:
                             self.library.gait(source).x_plus, err_dest)
         elif self.baseline == Baseline.DIRECT:
             beta, n = self.scheduler.beta(x_prev - x_dest)
-            plan = StepPlan(k, dest, StepMode.EVENT, n, beta, x_goal, None, err_dest)
+            plan = StepPlan(k, dest, StepMode.EVENT, n, self._offset(dest, beta), x_goal, None,
+                            err_dest)
         else:
             plan = StepPlan(k, dest, StepMode.NOMINAL, 0, np.zeros(NU), x_goal,
                             self.library.gait(dest).x_plus, err_dest)
@@ -254,95 +258,3 @@ class GaitSupervisor:
                 "error_norm": self.last_error, "converged": self.converged,
                 "step_change": self.last_change, "mode": self.last_mode,
                 "policy": self.policy, "hops": list(self.hops)}
-
-
-# ---- walking ----------------------------------------------------------------------------------
-def first_below(values, tol: float, start: int = 1) -> int | None:
-    """The index (counted from ``start``) of the first value below ``tol``, or None."""
-    return next((k for k, v in enumerate(values, start) if v < tol), None)
-
-
-def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:
-    """||x_k - x_{k-1}|| after each step k (x_0 the initial state)."""
-    prev, out = x0, []
-    for x in x_minus:
-        out.append(float(np.linalg.norm(x - prev)))
-        prev = x
-    return out
-
-
-def result_converged(supervisor: GaitSupervisor, x: np.ndarray, records) -> bool:
-    """Whether the walk has converged after its last step, in the supervisor's sense."""
-    if supervisor.convergence == Convergence.REFERENCE:
-        return np.linalg.norm(x - supervisor.reference(supervisor.gait)) < \
-            supervisor.convergence_tol
-    return len(records) > 1 and np.linalg.norm(records[-1].x_minus - records[-2].x_minus) < \
-        supervisor.convergence_tol
-
-
-@dataclass
-class WalkResult:
-    steps: list[StepRecord]
-    plans: list[StepPlan]
-    x0: np.ndarray
-    fell: str | None
-
-    def errors(self, reference_of) -> list[float]:
-        """||x_k - x_ref|| after each step, to the reference of the gait it aimed at."""
-        return [float(np.linalg.norm(s.x_minus - reference_of(p.gait)))
-                for s, p in zip(self.steps, self.plans)]
-
-    def verdict(self, limits: C.PhysicalLimits) -> C.Verdict:
-        """Which steps broke which physical constraint."""
-        return C.Verdict([rec.violations(limits) for rec in self.steps])
-
-    def changes(self) -> list[float]:
-        """||x_k - x_{k-1}|| after each step (x_0 the initial state)."""
-        return step_changes(self.x0, [s.x_minus for s in self.steps])
-
-    def settle_values(self, convergence: Convergence, reference_of) -> list[float]:
-        """After each step, what convergence is judged by: the distance to the reference of
-        the gait aimed at, or the step-to-step change."""
-        if convergence == Convergence.REFERENCE:
-            return self.errors(reference_of)
-        return self.changes()
-
-
-def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
-         settings: StepSettings, requests: dict[int, tuple] | None = None,
-         stop_when_converged: bool = False,
-         stop_on_violation: C.PhysicalLimits | None = None,
-         first: tuple[int, StepSettings] | None = None) -> WalkResult:
-    """Walk up to ``steps`` steps from the pre-impact state x0 (step 1 starts at Delta(x0)).
-
-    ``requests`` maps a step index k to ``request_transition`` arguments, made after step k
-    ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends
-    it. With ``stop_on_violation`` (the limits to judge by), the walk ends with the first
-    step that breaks a physical constraint. ``first`` = (n, settings): the first n steps
-    are integrated with these settings instead (a denser record, say).
-    """
-    x = as_state(x0_minus, "initial state", NX)
-    x_plus = sim.start(x, first[1] if first is not None and first[0] > 0 else settings).x_plus
-    records: list[StepRecord] = []
-    plans: list[StepPlan] = []
-    fell = None
-    requests = dict(requests or {})
-    for k in range(0, steps + 1):
-        if k > 0:
-            plan = supervisor.plan_step(sim.sensor.measure(x))
-            st = first[1] if first is not None and k <= first[0] else settings
-            rec, _ = sim.walk_step(x_plus, plan.output, st)
-            records.append(rec)
-            plans.append(plan)
-            if rec.fall:
-                fell = f"step {k}: {rec.fall}"
-                break
-            x, x_plus = rec.x_minus, rec.impact.x_plus
-            if stop_on_violation is not None and rec.violations(stop_on_violation):
-                break
-        if k in requests:
-            supervisor.request_transition(*requests[k])
-        if stop_when_converged and k > 0 and supervisor.phase == Phase.WALKING and \
-                result_converged(supervisor, x, records):
-            break
-    return WalkResult(records, plans, as_state(x0_minus, "initial state", NX), fell)

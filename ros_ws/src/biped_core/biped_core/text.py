@@ -6,6 +6,8 @@ whole data is in ``--json``.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .serialize import plain
 
 
@@ -137,10 +139,13 @@ def gains(d: dict) -> str:
            table(["gain", "eigenvalues", "|lambda|max", "|K|"], rows)]
     if d.get("orbit"):
         o = d["orbit"]
-        out.append(f"the engine's orbit: {o['distance_to_x_star']:.4g} from x*, Newton residual "
-                   f"{o['residual']:.1e} in {o['newton_iterations']} iterations, "
-                   f"{o['reachable_directions']} reachable directions, A agrees between "
-                   f"difference steps to {o['jacobian_step_check']:.1e}")
+        offset = float(np.linalg.norm(o.get("beta_offset", np.zeros(1))))
+        out.append(f"the engine's orbit ({o.get('found_by') or 'Newton'}): "
+                   f"{o['distance_to_x_star']:.4g} from x*, "
+                   + (f"offset |beta*| = {offset:.3g} rad, " if offset else "") +
+                   f"Newton residual {o['residual']:.1e} in {o['newton_iterations']} "
+                   f"iterations, {o['reachable_directions']} reachable directions, A agrees "
+                   f"between difference steps to {o['jacobian_step_check']:.1e}")
     out.append("the gains K1..K4 themselves (6 x 16 each) in --json" +
                (f"; saved to {d['library']}" if d.get("library") else ""))
     stable = all(r < 1.0 for n, r in d["spectral_radius"].items() if n != "none")

@@ -112,7 +112,7 @@ def step_limits(params, torque_bound: float) -> C.PhysicalLimits:
 
 def transition_margins(ts: TransitionStep, limits: C.PhysicalLimits, delta: float,
                        margin: float = 1.0, torque: bool = True) -> np.ndarray:
-    """Constraint values, each > 0 when met: (26) (with ``delta`` scaled by ``margin``), the
+    """Constraint values, each > 0 when met: eq. (26) (with ``delta`` scaled by ``margin``), the
     slack of each physical constraint of the step but the torque, an impact at all, and
     the torque's slack (left out with ``torque=False``: a design phase that minimizes it)."""
     n = N_MARGINS - (not torque)

@@ -14,4 +14,6 @@ string gain_policy           # adaptive | K1..K4 | none
 uint8 gain_index             # n_k
 uint8 step_mode              # StepCommand.MODE_* of the step about to be walked
 float64 error_norm           # ||x_k - x*|| [rad, rad/s]
-bool converged               # error_norm below the convergence tolerance
+float64 step_change          # ||x_k - x_{k-1}|| (inf at the start of a run)
+bool converged               # converged in the manager's sense: error_norm below the tolerance,
+                             # or, on a plant with an orbit of its own, step_change

@@ -23,3 +23,14 @@ float64 max_friction_ratio   # max |F_t| / F_n where F_n > 0
 float64 min_swing_height     # lowest swing-foot height between lift-off and touchdown [m]
 float64 min_theta_dot        # [rad/s]
 string[] violations          # the physical constraints the step broke, one line each
+# What the plant's engine measures beyond the model (MuJoCo's contact; NaN where it does
+# not measure them): the stance foot's slide and turn over the step, and the impact that
+# began the step, which MuJoCo resolves during it: its duration (touchdown to lift-off),
+# the lift-off velocity, and the state there in the step's convention.
+float64 stance_slip          # [m]
+float64 stance_yaw           # [rad]
+float64 impact_duration      # [s]
+float64 start_liftoff_velocity   # [m/s]
+float64[] settled_state      # 16 values, or empty
+uint32 saturated_ticks       # ticks of the step whose torque the actuators clipped
+uint32 deadline_misses       # free-running ticks of the step whose torque came late or not at all

@@ -17,3 +17,4 @@ bool ended                    # true: the run has stopped (until the next reset)
 uint8 status
 string reason                 # human-readable cause (empty while RUNNING)
 uint32 step_index
+uint32 deadline_misses        # free-running: ticks of the run whose torque came late or not at all

@@ -61,24 +61,25 @@ mujoco:
   # mujoco-pinned: each stance a tree rooted at the stance foot (the model's own joints), the
   # impact the rigid map; only the dynamics engine differs.
   pinned_integrator: RK4
-  pinned_timestep: 1.0e-4     # [s] 10 substeps per control tick: x^- within 1e-6 of the rigid
-                              # engine's (RK45 at 1e-10)
+  pinned_timestep: 1.0e-4     # [s] 10 substeps per control tick: each step's x^- within 1e-9
+                              # of the rigid engine's (RK45 at 1e-10)
   # mujoco: a free-floating robot on MuJoCo's soft contact, its impacts resolved by MuJoCo.
-  integrator: implicitfast    # MuJoCo's choice for stiff contact; RK4 at this timestep is off by
-                              # 0.4 rad/s in x^- against 5e-5 s
-  timestep: 2.0e-4            # [s] 5 substeps per tick: x^- within 0.03 of 5e-5 s, at 5 us each
+  integrator: implicitfast    # MuJoCo's recommendation for stiff soft contact
+  timestep: 2.0e-4            # [s] 5 substeps per tick at 5 us each: gait 1's orbit on this
+                              # engine lies 0.035 from its orbit at 5e-5 s (q within 2.3e-4 rad)
   foot_radius: 0.002          # [m] sphere feet: a point contact that rolls 0.6 mm over a step
-  solref: [0.001, 1.0]        # [s, 1] contact time constant and damping ratio: an impact settles
-                              # in about 1 ms; stiffer contact (5e-4 s) chatters
+  solref: [0.001, 1.0]        # [s, 1] contact time constant (five substeps, as MuJoCo advises at
+                              # least two) and critical damping
   solimp: [0.9, 0.95, 0.001]  # impedance at zero and full penetration, and the width [m] between
   condim: 4                   # normal, two tangential and the torsional direction
   torsional_friction: 0.05    # [m] a foot on the ground does not spin about the normal
   rolling_friction: 1.0e-4    # [m]
-  impratio: 10                # friction constraints 10x stiffer than normal ones: the stance foot
-                              # creeps 5x less (the lifted map then matches the walk to 3e-3, not 1e-2)
+  impratio: 10                # friction constraints 10x stiffer than normal ones: a stance foot
+                              # held by friction creeps less
   touchdown_depth: 1.0e-9     # [m] touchdown is located where the swing sphere is this far inside
                               # the ground: at exactly zero distance MuJoCo makes no contact
   max_slip: 0.005             # [m] the stance foot's contact point slides at most this over a step
                               # (a limit of the constraints module, measured by MuJoCo only)
   max_stance_yaw: 0.1         # [rad] the stance foot turns at most this over a step (the model's
-                              # stance yaw q0 is constant; a foot held by friction turns ~0.02)
+                              # stance yaw q0 is constant; a foot held by friction does not spin,
+                              # and its q0 turns 0.013 over a step of gait 1)

@@ -1,44 +1,31 @@
 """Replay a run's MCAP log onto its topics, in log-time order, at a chosen rate.
 
 Each channel gets a publisher with the type of its schema and the QoS its publishers
-offered (``offered_qos_profiles``); messages go out as the recorded CDR bytes.
+offered (``offered_qos_profiles``); messages go out as the recorded CDR bytes. The log is
+read twice and never held: once to check it and learn its channels (``read_log`` keeping
+nothing), once to stream its messages (``mcaplog.stream_messages``), so that an hour-long
+log costs no more memory than a minute's.
 """
 from __future__ import annotations
 
 import time
 
 import rclpy
-import yaml
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from biped_bringup import topics as T
+from biped_bringup.log.logformat import qos_from_metadata
 from biped_bringup.nodeutil import check_stop
 from biped_core.errors import BipedError
-from biped_core.mcaplog import read_log
-
-
-def qos_from_metadata(text: str, fallback: QoSProfile) -> QoSProfile:
-    try:
-        profiles = yaml.safe_load(text) or []
-        p = profiles[0]
-    except (yaml.YAMLError, IndexError, TypeError, KeyError):
-        return fallback
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if p.get("history") == "keep_all"
-        else HistoryPolicy.KEEP_LAST,
-        depth=max(1, int(p.get("depth") or 1)),
-        reliability=ReliabilityPolicy.BEST_EFFORT if p.get("reliability") == "best_effort"
-        else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local"
-        else DurabilityPolicy.VOLATILE)
+from biped_core.mcaplog import read_log, stream_messages
 
 
 class Replayer(Node):
     def __init__(self, path: str, topics: list[str] | None = None):
         super().__init__("biped_replay")
-        self.log = read_log(path, decode=False, topics=topics or None)
-        self.messages = self.log.messages
+        self.path, self.topics = path, topics
+        self.log = read_log(path, decode=False, topics=())      # checked, nothing kept
+        self.complete, self.damage = self.log.complete, self.log.damage
         self.publishers_ = {}
         for topic, info in self.log.channels.items():
             if topics and topic not in topics:
@@ -67,24 +54,15 @@ class Replayer(Node):
         """Publish every message; ``rate`` = sim seconds per wall second (0: no pacing)."""
         if rate < 0:
             raise BipedError("--rate must be >= 0")
-        if not self.messages:
-            return 0
-        t_log0 = self.messages[0].log_time
-        t_wall0 = time.monotonic()
-        for m in self.messages:
+        n, t_log0, t_wall0 = 0, None, time.monotonic()
+        for topic, _schema, log_time, data in stream_messages(self.path, self.topics):
             check_stop()
+            t_log0 = log_time if t_log0 is None else t_log0
             if rate > 0:
-                due = t_wall0 + (m.log_time - t_log0) * 1e-9 / rate
-                delay = due - time.monotonic()
+                delay = t_wall0 + (log_time - t_log0) * 1e-9 / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            self.publishers_[m.topic].publish(m.data)
-        return len(self.messages)
+            self.publishers_[topic].publish(data)
+            n += 1
+        return n
 
-
-def main(args=None) -> int:
-    """``biped_replay LOG [--rate R] [--wait S]``: the same as ``biped-ros replay``."""
-    import sys
-
-    from biped_bringup.cli import main as cli_main
-    return cli_main(["replay", *(sys.argv[1:] if args is None else args)])

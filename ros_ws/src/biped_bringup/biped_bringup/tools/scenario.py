@@ -5,14 +5,19 @@ gait: gait2                   # gait to start on
 perturbation: []              # velocity perturbation: [] | 6 values (dq3..dq8) | 8 (dq1..dq8)
 steps: 20                     # steps to walk, then the run ends
 policy: adaptive              # gain policy of the gait manager
+free_running: false           # true: the simulator runs on the wall clock (no lockstep)
 calls:                        # service calls, each made after step `after_step` ended
   - {after_step: 5, call: transition_to_gait, target: gait1}
   - {after_step: 8, call: set_gain_policy, policy: K4}
   - {after_step: 9, call: push, impulse: [2.0, 0.0, 0.0]}
+  - {after_step: 10, call: transition_to_gait, target: nosuch, expect: rejected}
 ```
 
 The simulator pauses at each of those impacts until the calls are made, so a scenario
-gives the same run every time.
+gives the same run every time. A call that is refused ends the run as one that did not go
+as written (status 1), unless it says ``expect: rejected``; a call that says so and is
+accepted ends it so too. ``check`` tests the scenario against the gait library and the
+gain policies before anything starts.
 """
 from __future__ import annotations
 
@@ -29,9 +34,10 @@ CALLS = {
     "set_gain_policy": {"policy": str},
     "push": {"impulse": list},
 }
+EXPECT = ("accepted", "rejected")
 REQUIRED = {"transition_to_gait": ("target",), "set_gain_policy": ("policy",),
             "push": ("impulse",)}
-KEYS = {"gait", "perturbation", "steps", "policy", "calls", "realtime"}
+KEYS = {"gait", "perturbation", "steps", "policy", "calls", "free_running", "realtime"}
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,7 @@ class Call:
     after_step: int
     call: str
     args: dict
+    expect: str = "accepted"
 
 
 @dataclass(frozen=True)
@@ -47,12 +54,27 @@ class Scenario:
     perturbation: tuple[float, ...] = ()
     steps: int = 20
     policy: str = "adaptive"
-    realtime: bool = False
+    free_running: bool = False
     calls: tuple[Call, ...] = field(default_factory=tuple)
 
     @property
     def breakpoints(self) -> list[int]:
         return sorted({c.after_step for c in self.calls})
+
+    def check(self, library, where: str = "scenario") -> None:
+        """ConfigError if the scenario names a gait the library lacks or a gain policy none
+        of its gaits has: bad input, found before any process starts."""
+        from biped_core.errors import BipedError
+        from biped_core.scheduler import check_policy
+        try:
+            library.gait(self.gait)
+            for gait in library.gaits.values():
+                check_policy(self.policy, list(gait.gains))
+            for c in self.calls:
+                if c.call == "set_gain_policy" and c.expect == "accepted":
+                    check_policy(c.args["policy"], list(library.gait(self.gait).gains))
+        except BipedError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
 
 
 def parse_scenario(doc: Any, where: str = "<scenario>") -> Scenario:
@@ -77,7 +99,10 @@ def parse_scenario(doc: Any, where: str = "<scenario>") -> Scenario:
         if not isinstance(after, int) or not 1 <= after < steps:
             raise ConfigError(f"{w}: 'after_step' must be an integer in [1, {steps - 1}]")
         spec = CALLS[c["call"]]
-        args = {k: v for k, v in c.items() if k not in ("call", "after_step")}
+        expect = c.get("expect", "accepted")
+        if expect not in EXPECT:
+            raise ConfigError(f"{w}: 'expect' must be one of {', '.join(EXPECT)}")
+        args = {k: v for k, v in c.items() if k not in ("call", "after_step", "expect")}
         for k, v in args.items():
             if k not in spec:
                 raise ConfigError(f"{w}: unknown argument {k!r} for {c['call']}")
@@ -86,10 +111,11 @@ def parse_scenario(doc: Any, where: str = "<scenario>") -> Scenario:
         for k in REQUIRED[c["call"]]:
             if k not in args:
                 raise ConfigError(f"{w}: {c['call']} needs {k!r}")
-        calls.append(Call(after, c["call"], args))
+        calls.append(Call(after, c["call"], args, expect))
+    free = doc.get("free_running", doc.get("realtime", False))      # realtime: the old name
     return Scenario(gait=str(doc.get("gait", "gait2")), perturbation=tuple(float(v) for v in pert),
                     steps=steps, policy=str(doc.get("policy", "adaptive")),
-                    realtime=bool(doc.get("realtime", False)), calls=tuple(calls))
+                    free_running=bool(free), calls=tuple(calls))
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -26,13 +26,20 @@ def check_domain(domain: int) -> int:
 
 
 class DomainLock:
-    """A claimed domain; the claim ends with ``release()`` or with the process."""
+    """A claimed domain; the claim ends with ``release()`` (which removes the lock file) or
+    with the process (the kernel releases the lock; the file of a killed launcher stays,
+    unlocked, and the next launch takes it)."""
 
-    def __init__(self, domain: int, fd: int | None):
-        self.domain, self._fd = domain, fd
+    def __init__(self, domain: int, fd: int | None, path: Path | None = None):
+        self.domain, self._fd, self.path = domain, fd, path
 
     def release(self) -> None:
         if self._fd is not None:
+            if self.path is not None:
+                try:
+                    self.path.unlink()              # while locked: no one else holds it
+                except OSError:
+                    pass
             os.close(self._fd)
             self._fd = None
 
@@ -51,9 +58,16 @@ def _try_lock(domain: int) -> DomainLock | None:
     except OSError:
         os.close(fd)
         return None
+    try:
+        same = os.stat(path).st_ino == os.fstat(fd).st_ino
+    except OSError:
+        same = False
+    if not same:            # its holder removed it between our open and our lock: again
+        os.close(fd)
+        return _try_lock(domain)
     os.ftruncate(fd, 0)
     os.write(fd, f"{os.getpid()}\n".encode())
-    return DomainLock(domain, fd)
+    return DomainLock(domain, fd, path)
 
 
 def claim(domain: int | None) -> DomainLock:

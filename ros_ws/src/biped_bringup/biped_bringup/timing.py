@@ -1,0 +1,86 @@
+"""The simulator's wall-clock timing of a run, in bounded memory: round trips, the work of a
+tick split by part, and (free-running) the deadline misses; written as JSON when a run ends
+(``sim_stats.json``: what ``biped-ros bench`` reads)."""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+PARTS = ("wait_take", "convert", "plant", "records", "markers", "publish")
+
+
+class Stats:
+    """A running median of timings in bounded memory: the samples of the run so far, kept
+    at most ``cap`` (every other one dropped when full)."""
+
+    def __init__(self, cap: int = 4096):
+        self.cap, self.samples, self.n, self.stride, self._skip = cap, [], 0, 1, 0
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        self._skip += 1
+        if self._skip < self.stride:
+            return
+        self._skip = 0
+        self.samples.append(v)
+        if len(self.samples) >= self.cap:
+            self.samples = self.samples[::2]
+            self.stride *= 2
+
+    def median(self) -> float:
+        return float(np.median(self.samples)) if self.samples else float("nan")
+
+    def max(self) -> float:
+        return float(np.max(self.samples)) if self.samples else float("nan")
+
+
+class RunTiming:
+    """Timings of one run: ``lap(part)`` ends the part of the tick under way."""
+
+    def __init__(self, sim_start: float):
+        self.wall_start = time.monotonic()
+        self.sim_start = sim_start
+        self.round_trip = Stats()         # state published -> its torque received [s]
+        self.tick = Stats()               # the simulator's work of one tick [s]
+        self.parts = {p: Stats() for p in PARTS}
+        self.markers = Stats()            # one /biped/markers message built and published
+        self.ticks = 0
+        self.misses = 0                   # free-running ticks whose torque was late or missing
+        self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
+        self._t = time.perf_counter()
+
+    def start(self, at: float | None = None) -> None:
+        """A tick's work begins (at the ``time.perf_counter()`` value ``at``, or now)."""
+        self._t = time.perf_counter() if at is None else at
+
+    def lap(self, part: str) -> float:
+        """End the part of the tick under way; its duration [s]."""
+        now = time.perf_counter()
+        dt = now - self._t
+        self.parts[part].add(dt)
+        self._t = now
+        return dt
+
+    def stats(self, sim_time: float, markers_every: int, mode: str) -> dict:
+        wall = time.monotonic() - self.wall_start
+        parts = {f"tick_{p}_us_median": 1e6 * s.median() for p, s in self.parts.items()}
+        return {"mode": mode, "ticks": self.ticks, "sim_seconds": sim_time - self.sim_start,
+                "wall_seconds": wall, "real_time_factor": (sim_time - self.sim_start) / wall,
+                "tick_round_trip_us_median": 1e6 * self.round_trip.median(),
+                "tick_work_us_median": 1e6 * self.tick.median(),
+                "ros_tick_us": 1e6 * (self.round_trip.median() + self.tick.median()),
+                **parts, "markers_publish_us_median": 1e6 * self.markers.median(),
+                "markers_every_ticks": markers_every, "deadline_misses": self.misses,
+                "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
+                "impact_wait_ms_max": 1e3 * self.impact_wait.max()}
+
+    def write(self, path: str, sim_time: float, markers_every: int, mode: str) -> str | None:
+        """Write the statistics to ``path``; the error's text if that fails."""
+        try:
+            with open(path, "w") as f:
+                json.dump(self.stats(sim_time, markers_every, mode), f, indent=2)
+        except OSError as exc:
+            return f"cannot write {path}: {exc.strerror}"
+        return None

@@ -1,0 +1,104 @@
+"""The floor under a lockstep tick: a bare rclpy ping-pong between two processes.
+
+One process publishes a HybridState and waits for the TorqueCommand that answers it; the
+other answers each state at once, computing nothing. Both use the lockstep topics' QoS,
+lean publishers and subscriptions on bare nodes, and the loop the simulator and the
+controller run (``nodeutil.WaitLoop``: one persistent wait set, messages taken directly, a
+second node spun every 20 ms). The median round trip is what rclpy and the middleware cost
+per tick on this machine; a lockstep tick cannot be cheaper.
+
+    python -m biped_bringup.tools.pingpong echo        # the answering side
+    python -m biped_bringup.tools.pingpong ping N      # N round trips; prints the median [us]
+"""
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import rclpy
+
+from biped_bringup import topics as T
+from biped_bringup.nodeutil import WaitLoop, init_rclpy, lockstep_node
+
+PING = "/biped_pingpong/state"
+PONG = "/biped_pingpong/torque"
+WARMUP = 200
+
+
+def _topic(base: T.Topic, name: str) -> T.Topic:
+    return T.Topic(name, base.type_name, base.qos)
+
+
+def _nodes(name: str):
+    from rclpy.node import Node
+    return lockstep_node(f"{name}_lockstep"), Node(name)
+
+
+def echo() -> None:
+    hot, cold = _nodes("biped_pingpong_echo")
+    pub = T.publisher(hot, _topic(T.TORQUE, PONG), lean=True)
+    cmd = T.TORQUE.msg_class()
+
+    def answer(msg) -> None:
+        cmd.header.stamp = msg.header.stamp
+        cmd.step_index = msg.step_index
+        pub.publish(cmd)
+    T.subscription(hot, _topic(T.STATE, PING), answer, lean=True)
+    try:
+        WaitLoop(hot, cold).run()
+    except KeyboardInterrupt:
+        pass
+
+
+def ping(n: int, timeout: float = 30.0) -> float:
+    """The median round trip of ``n`` exchanges after a warm-up [s]."""
+    hot, cold = _nodes("biped_pingpong_ping")
+    pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
+    msg = T.STATE.msg_class()
+    times: list[float] = []
+    sent = [0.0]
+
+    def send(k: int) -> None:
+        msg.step_index = k
+        sent[0] = time.perf_counter()
+        pub.publish(msg)
+
+    def answer(reply) -> None:
+        if reply.step_index != msg.step_index:
+            return
+        if reply.step_index >= WARMUP:
+            times.append(time.perf_counter() - sent[0])
+        if reply.step_index + 1 >= WARMUP + n:
+            loop.finished = True
+        else:
+            send(reply.step_index + 1)
+    T.subscription(hot, _topic(T.TORQUE, PONG), answer, lean=True)
+    deadline = time.monotonic() + timeout
+    while hot.count_subscribers(PING) < 1 or hot.count_publishers(PONG) < 1:
+        if time.monotonic() > deadline:
+            raise RuntimeError("the echo process did not come up")
+        time.sleep(0.05)
+    loop = WaitLoop(hot, cold, lambda: deadline + 60, lambda: setattr(loop, "finished", True))
+    send(0)
+    loop.run()
+    if len(times) < n:
+        raise RuntimeError("no answer from the echo process")
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    init_rclpy()
+    try:
+        if argv and argv[0] == "echo":
+            echo()
+        else:
+            print(f"{1e6 * ping(int(argv[1]) if len(argv) > 1 else 2000):.1f}")
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

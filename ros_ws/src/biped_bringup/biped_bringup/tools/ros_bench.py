@@ -1,0 +1,93 @@
+"""The ROS system's benchmarks (``biped-ros bench``, the ``ros`` group of ``make bench``): the
+demo scenario at the control rate over ROS, timed by the simulator itself, against a floor
+measured in the same run: a bare ping-pong between two processes served the way the
+lockstep processes are (``pingpong``: one persistent wait set each, messages taken directly)."""
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from biped_bringup.timing import PARTS
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+
+
+def scenario_file(name: str = "demo_scenario.yaml") -> Path:
+    """A scenario of the bring-up package's config folder (the source tree's, or the
+    installed share folder's)."""
+    if (CONFIG / name).is_file():
+        return CONFIG / name
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory("biped_bringup")) / "config" / name
+
+
+def demo_scenario() -> Path:
+    return scenario_file()
+
+
+def launch_stats(scenario: Path, *extra: str) -> dict:
+    """The simulator's statistics (sim_stats.json) of one launch of ``scenario`` (on a free
+    domain the launcher claims itself)."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["BIPED_QUIET_DOMAIN"] = "1"
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-m", "biped_bringup.tools.cli", "launch",
+                               "--scenario", str(scenario), "--out", tmp, *extra], env=env,
+                              capture_output=True, text=True, timeout=900)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}"
+                               f"{proc.stderr[-500:]}")
+        return json.loads((Path(tmp) / "sim_stats.json").read_text())
+
+
+def ros_bench(runs: int = 3) -> dict:
+    """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
+    machine is shared), the tick's split, the floor and the ratio, and the demo on MuJoCo's
+    contact engine (one run of the transition L17 -> gait 1, ``mujoco_scenario.yaml``: the
+    demo's gait 2 has no orbit there)."""
+    from biped_bringup.tools.domains import claim
+    stats = [launch_stats(demo_scenario()) for _ in range(runs)]
+    mj = launch_stats(scenario_file("mujoco_scenario.yaml"), "--engine", "mujoco")
+    lock = claim(None)                  # the floor's two processes, on a domain of their own
+    try:
+        floor = roundtrip_floor(lock.domain)
+    finally:
+        lock.release()
+
+    def median(key: str) -> float:
+        return statistics.median(st[key] for st in stats)
+    return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
+            "ros_roundtrip_floor_us": floor, "ros_tick_over_floor": median("ros_tick_us") / floor,
+            "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in stats],
+            "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
+            "ros_tick_sim_work_us": median("tick_work_us_median"),
+            "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
+            "ros_markers_publish_us": median("markers_publish_us_median"),
+            "ros_markers_us_per_tick": median("markers_publish_us_median")
+            / stats[0]["markers_every_ticks"],
+            "ros_ticks": stats[0]["ticks"],
+            "ros_lockstep_rtf_mujoco": mj["real_time_factor"],
+            "ros_tick_us_mujoco": mj["ros_tick_us"]}
+
+
+def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3) -> float:
+    """ros_roundtrip_floor_us: the median round trip of a bare ping-pong between two
+    processes with the lockstep QoS (``pingpong``), the median of ``runs`` runs [us]."""
+    from biped_bringup.tools.system import ros_env
+    env = ros_env(domain)
+    echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = [float(subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
+                                     str(exchanges)], env=env, capture_output=True,
+                                    text=True, timeout=300, check=True).stdout)
+               for _ in range(runs)]
+    finally:
+        echo.terminate()
+        echo.wait(10)
+    return statistics.median(out)

@@ -1,0 +1,203 @@
+"""Starting the system without the ROS command line: the three nodes and the recorder as
+child processes on one ROS domain with localhost discovery, and stopping them all cleanly
+(the ROS client that talks to them is ``client``).
+
+Each node is started as ``ros2 run`` starts it: the executable ``lib/<package>/<name>`` of
+its package's install prefix, found through the ament index. The children never outlive
+the launcher: each asks the kernel for SIGTERM when its parent dies (PR_SET_PDEATHSIG),
+however the launcher ends. A stop waits until each child handles stop signals (it does
+from before its first import), so that stopping a system just started is clean too.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_package_share_directory,
+)
+
+from biped_bringup import topics as T
+from biped_bringup.nodeutil import STACK_FILE_ENV, STOP_DEADLINE
+from biped_core.errors import BipedError
+from biped_core.processes import await_handlers, die_with_parent
+from biped_interfaces.msg import SimStatus
+
+NODES = {  # name -> package (its lib/<package>/<name> and share/<package>/config/<name>.yaml)
+    T.SIM_NODE: "biped_sim_node",
+    T.CONTROLLER_NODE: "controller_node",
+    T.MANAGER_NODE: "gait_manager_node",
+    T.RECORDER_NODE: "biped_bringup",
+}
+HISTORY = 500           # the latest statuses and impacts a client keeps
+# The recorder runs at a lower scheduling priority than the nodes of the 1 kHz loop: on a
+# machine with fewer cores than busy processes, its batches of 1 kHz messages otherwise
+# take the CPU from the simulator, the controller and the gait manager when they are due.
+RECORDER_NICE = 10
+
+
+def _child_setup(parent: int, nice: int) -> None:
+    die_with_parent(parent)
+    if nice:
+        os.nice(nice)
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, as ``ros2 run <package> <name>`` resolves it."""
+    try:
+        exe = Path(get_package_prefix(package)) / "lib" / package / name
+    except PackageNotFoundError:
+        raise BipedError(f"package {package!r} is not installed: the workspace is not built or "
+                         f"not sourced (make setup; . tools/env.sh)") from None
+    if not os.access(exe, os.X_OK):
+        raise BipedError(f"no executable {exe}: rebuild the workspace (make setup)")
+    return exe
+
+
+STATUS_NAMES = {v: k for k, v in vars(SimStatus).items() if k.isupper() and isinstance(v, int)}
+
+
+def ros_env(domain_id: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # Publish from the calling thread: one thread hand-off less per message, about 75 us
+    # less per lockstep round trip on this machine.
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    return env
+
+
+def _param_args(values: dict) -> list[str]:
+    out = []
+    for k, v in values.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ", ".join(str(float(x)) if isinstance(x, float) else str(x) for x in v) + "]"
+        elif isinstance(v, str) and not v:
+            v = "''"                             # an empty string (ROS reads values as YAML)
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+@dataclass
+class System:
+    """The child processes of one run."""
+
+    out_dir: Path
+    domain_id: int
+    overrides: dict[str, dict] = field(default_factory=dict)
+    record: bool = True
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
+
+    @property
+    def log_path(self) -> Path:
+        return self.out_dir / "run.mcap"
+
+    def start(self) -> None:
+        (self.out_dir / "logs").mkdir(parents=True, exist_ok=True)
+        env = ros_env(self.domain_id)
+        names = [n for n in NODES if self.record or n != T.RECORDER_NODE]
+        for name in names:
+            pkg = NODES[name]
+            cfg = Path(get_package_share_directory(pkg)) / "config" / f"{name}.yaml"
+            params = dict(self.overrides.get(name, {}))
+            if name == T.RECORDER_NODE:
+                params["output"] = str(self.log_path.resolve())
+            cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
+                   *_param_args(params)]
+            env[STACK_FILE_ENV] = str(self.stack_path(name))
+            with open(self.out_dir / "logs" / f"{name}.log", "wb") as log:
+                # A session of its own: Ctrl-C in the terminal reaches the launcher only,
+                # which then stops the children in order (the recorder last, so it sees
+                # everything).
+                self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+                                                    stderr=subprocess.STDOUT,
+                                                    start_new_session=True,
+                                                    preexec_fn=partial(
+                                                        _child_setup, os.getpid(),
+                                                        RECORDER_NICE if name ==
+                                                        T.RECORDER_NODE else 0))
+
+    def dead(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def death(self, name: str, code: int, when: str = "") -> str:
+        """One paragraph on a child that ended: how, and the end of its log."""
+        how = f"exited with status {code}" if code >= 0 else \
+            f"was killed by {signal.Signals(-code).name}"
+        if code == -signal.SIGALRM:
+            how += f" (its shutdown did not end within {STOP_DEADLINE} s{self.stuck_in(name)})"
+        elif name in self.killed:
+            how += (f" (the launcher's: it had not stopped {self.killed[name]:.0f} s after "
+                    f"SIGINT{self.stuck_in(name)})")
+        tail = self.log_tail(name)
+        return f"{name} {how}{when} (log: {self.out_dir / 'logs' / (name + '.log')})" + \
+            (f":\n{tail}" if tail.strip() else "")
+
+    def stack_path(self, name: str) -> Path:
+        return self.out_dir / "logs" / f"{name}.stack"
+
+    def stuck_in(self, name: str) -> str:
+        """', stuck in FUNCTION (FILE:LINE), stacks in PATH' from the stacks a node wrote
+        before its deadline (nodeutil), or '' if it wrote none."""
+        path = self.stack_path(name)
+        try:
+            text = path.read_text(errors="replace")
+        except OSError:
+            return ""
+        lines = text.splitlines()
+        start = next((i for i, ln in enumerate(lines) if ln.startswith("Current thread")), 0)
+        for ln in lines[start:]:
+            m = re.match(r'\s*File "(.+)", line (\d+) in (\S+)', ln)
+            if m:
+                return f", stuck in {m.group(3)} ({m.group(1)}:{m.group(2)}), stacks in {path}"
+        return f", stacks in {path}" if text.strip() else ""
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        try:
+            text = (self.out_dir / "logs" / f"{name}.log").read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    def stop(self, timeout: float = STOP_DEADLINE + 5.0) -> dict[str, int]:
+        """SIGINT to each child in turn, the simulator first and the recorder last (so that
+        it sees everything), each once the one before has exited: a node's DDS teardown
+        then never races its peers' (those races hang a teardown now and then). SIGKILL
+        whatever does not exit within ``timeout`` (longer than a node's own deadline, so
+        that a node stuck in its shutdown normally ends itself, by SIGALRM). Returns the
+        exit status of each child that did not stop cleanly (0)."""
+        order = [n for n in self.procs if n != T.RECORDER_NODE] + \
+            [n for n in self.procs if n == T.RECORDER_NODE]
+        for n in order:
+            p = self.procs[n]
+            if p.poll() is not None:
+                continue
+            await_handlers([p.pid])
+            p.send_signal(signal.SIGINT)
+            start = time.monotonic()
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.killed[n] = time.monotonic() - start
+                p.kill()
+                p.wait()
+        return {n: p.returncode for n, p in self.procs.items() if p.returncode != 0}
+
+    def __enter__(self) -> "System":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,138 @@
+"""The exit-status contract of the README, one representative of each class for each program
+(``biped``, ``biped-ros``, the nodes): bad input 2, goal not reached 1, interrupted 130 (a
+node run alone: 0), and a reader that goes away (a closed pipe) is no error."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import pytest
+
+from rosutil import DEMO, ROOT, env_for, fresh_domain, no_leftover_processes, wait_for_text
+
+
+def last_line(text: str) -> str:
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else ""
+
+
+def run(args, env=None, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                          env=env or env_for(None), cwd=ROOT)
+
+
+def scenario(tmp_path, text: str):
+    path = tmp_path / "scenario.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_biped_bad_input_is_2_with_one_line():
+    proc = run(["biped", "simulate", "--gait", "nosuch"])
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and proc.stderr.startswith("biped: ")
+    assert "nosuch" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_biped_goal_not_reached_is_1_with_a_failed_line():
+    """No MuJoCo orbit of L20 from its own walk without feedback (it falls): a computation
+    on valid input that does not reach its goal."""
+    proc = run(["biped", "gains", "--engine", "mujoco", "--gait", "L20", "--quiet"])
+    assert proc.returncode == 1, proc.stderr
+    assert last_line(proc.stderr).startswith("biped: failed: no mujoco orbit of L20")
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.ros
+def test_biped_ros_bad_input_is_2_before_anything_starts(tmp_path):
+    out = tmp_path / "run"
+    proc = run(["biped-ros", "launch", "--out", str(out), "--scenario",
+                scenario(tmp_path, "gait: nosuch\nsteps: 3\n")])
+    assert proc.returncode == 2, proc.stderr
+    assert last_line(proc.stderr).startswith("biped-ros: ") and "nosuch" in proc.stderr
+    assert not out.exists()                    # nothing started, no run folder
+    assert no_leftover_processes() == []
+
+
+@pytest.mark.ros
+def test_biped_ros_goal_not_reached_is_1(tmp_path):
+    """A scripted call the system refuses: the scenario did not run as written."""
+    proc = run(["biped-ros", "launch", "--out", str(tmp_path / "run"), "--scenario",
+                scenario(tmp_path, "gait: gait2\nsteps: 4\ncalls:\n"
+                                   "  - {after_step: 1, call: transition_to_gait, "
+                                   "target: gait2}\n")])
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "the scenario did not run as written" in last_line(proc.stderr)
+    assert no_leftover_processes() == []
+
+
+def _interrupt(args, ready: str | None, tmp_path, env=None) -> tuple[int, str]:
+    """Start ``args``, SIGINT it once its output shows ``ready`` (None: after 3 s; a node
+    stops with 0 whenever the signal comes, even while it imports)."""
+    log = tmp_path / "out.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(args, stdout=f, stderr=subprocess.STDOUT, text=True,
+                                env=env or env_for(None), cwd=ROOT)
+    try:
+        if ready is None:
+            time.sleep(3.0)
+        else:
+            assert wait_for_text(log, ready, timeout=120), log.read_text()
+        proc.send_signal(signal.SIGINT)
+        status = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return status, log.read_text()
+
+
+def test_biped_interrupted_is_130(tmp_path):
+    code, text = _interrupt(["biped", "robustness", "--gait", "gait1", "--policy", "K1",
+                               "--samples", "400", "--steps", "30"], "robustness", tmp_path)
+    assert code == 130, text
+    assert last_line(text) == "biped: interrupted" and "Traceback" not in text
+
+
+@pytest.mark.ros
+def test_biped_ros_interrupted_is_130(tmp_path):
+    code, text = _interrupt(["biped-ros", "launch", "--scenario", str(DEMO), "--out",
+                             str(tmp_path / "run")], "after step 5", tmp_path)
+    assert code == 130, text
+    assert "interrupted before the scenario ended" in last_line(text)
+    assert "Traceback" not in text and no_leftover_processes() == []
+
+
+@pytest.mark.ros
+def test_a_node_alone_bad_input_is_2_and_interrupted_is_0(tmp_path):
+    env = env_for(fresh_domain())
+    exe = str(ROOT / "ros_ws" / "install" / "biped_sim_node" / "lib" / "biped_sim_node" /
+              "biped_sim_node")
+    proc = run([exe, "--ros-args", "-p", "params_file:=/nonexistent/robot.yaml"], env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert "/nonexistent/robot.yaml" in last_line(proc.stderr)
+    assert "Traceback" not in proc.stderr
+    code, text = _interrupt([exe], None, tmp_path, env=env)
+    assert code == 0 and "Traceback" not in text
+
+
+@pytest.mark.parametrize("args", [["biped", "gait", "list"], ["biped-ros", "launch", "--help"],
+                                  ["biped", "gains", "--gait", "gait1"]])
+def test_a_reader_that_goes_away_is_no_error(args):
+    """The pipe's reader closes before the command writes: status 0, nothing on stderr."""
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env_for(None), cwd=ROOT)
+    proc.stdout.close()
+    try:
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert err.decode().strip() == ""
+
+
+def test_every_promised_status_is_in_the_readme():
+    readme = (ROOT / "README.md").read_text()
+    for row in ("| 0 |", "| 1 |", "| 2 |", "| 130 |"):
+        assert row in readme

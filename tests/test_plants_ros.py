@@ -1,0 +1,104 @@
+"""The ROS system on other plants: the MuJoCo engines, a plant with its own parameters, and
+the free-running simulator (the nodes as separate processes)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from biped_core.constraints import PhysicalLimits
+from biped_core.mcaplog import read_log
+from biped_core.report import step_table
+
+import rosutil
+
+pytestmark = pytest.mark.ros
+
+
+def impacts(out):
+    return [m.msg for m in read_log(out / "run.mcap").topic("/biped/impact")][1:]
+
+
+def table(out, params):
+    return [(r["step"], r["gait"], r["mode"], r["gain_index"]) for r in
+            step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))]
+
+
+def test_the_pinned_engine_walks_the_demo_as_the_rigid_one(demo_runs, tmp_path, params):
+    out = tmp_path / "pinned"
+    proc = rosutil.launch(out, extra=("--engine", "mujoco-pinned"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rigid, pinned = impacts(demo_runs[0]), impacts(out)
+    assert len(rigid) == len(pinned) == 20
+    worst = max(np.abs(np.asarray(a.pre_impact_state) - np.asarray(b.pre_impact_state)).max()
+                for a, b in zip(rigid, pinned))
+    assert worst < 1e-5, worst
+    assert table(out, params) == table(demo_runs[0], params)
+    plant = [m.msg for m in read_log(out / "run.mcap").topic("/biped/plant")]
+    assert plant and plant[-1].engine == "mujoco-pinned"
+
+
+def test_the_demo_on_mujocos_contact_ends_with_an_honest_status(tmp_path, params):
+    out = tmp_path / "mujoco"
+    proc = rosutil.launch(out, extra=("--engine", "mujoco", "--report"), timeout=600)
+    run = json.loads((out / "run.json").read_text())
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["plant"]["engine"] == "mujoco"
+    ok = run["status"] == "STEP_LIMIT" and run["physically_valid"] and summary["physically_valid"]
+    assert proc.returncode == (0 if ok else 1), proc.stdout + proc.stderr
+    if ok:
+        rows = step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))
+        assert rows[5]["mode"] == "transition" and rows[-1]["gait"] == "gait1"
+    else:
+        assert "biped-ros: the run" in proc.stderr
+    assert "Traceback" not in proc.stderr + "".join(
+        p.read_text() for p in (out / "logs").glob("*.log"))
+
+
+def test_a_heavier_torso_is_the_plants_alone_and_the_log_says_so(tmp_path):
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text(yaml.safe_dump({"robot": {"m3": 6.05}}))
+    out = tmp_path / "heavy"
+    proc = rosutil.launch(out, extra=("--plant-params", str(heavy), "--report"))
+    assert proc.returncode in (0, 1), proc.stdout + proc.stderr
+    plant = [m.msg for m in read_log(out / "run.mcap").topic("/biped/plant")][-1]
+    values = dict(zip(plant.names, zip(plant.plant_values, plant.design_values)))
+    assert values["m3"] == (pytest.approx(6.05), 5.5) and values["L1"][0] == values["L1"][1]
+    assert "plant: engine rigid, m3 6.05 (design 5.5)" in proc.stdout
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["plant"]["differs"] == ["m3"]
+    # The controller and the gait manager were never given the plant's parameters.
+    for node in ("controller_node", "gait_manager_node"):
+        text = (out / "logs" / f"{node}.log").read_text()
+        assert "plant_params" not in text
+    sim_args = (out / "logs" / "biped_sim_node.log").read_text()
+    assert "Traceback" not in sim_args
+
+
+def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
+    """On the wall clock the demo still transitions to gait 1 and walks every step validly;
+    its deadline misses are counted per step (the report's column, the statistics' total),
+    and the waits at the impacts for the next step's first torque are measured. With 2 ms
+    of delay in the controller every tick misses its deadline."""
+    out = tmp_path / "free"
+    proc = rosutil.launch(out, extra=("--free-running", "--report"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["plant"]["lockstep"] is False and summary["physically_valid"]
+    rows = summary["steps_table"]
+    assert [r["mode"] for r in rows].count("transition") == 1 and rows[-1]["gait"] == "gait1"
+    assert all("deadline_misses" in r for r in rows)
+    stats = json.loads((out / "sim_stats.json").read_text())
+    assert stats["mode"] == "free-running"
+    assert stats["deadline_misses"] == sum(r["deadline_misses"] for r in rows)
+    assert stats["impact_wait_ms_median"] > 0
+    assert "deadline misses" in (out / "report" / "steps.md").read_text()
+    late = tmp_path / "late"
+    slow = rosutil.launch(late, extra=("--free-running", "--report", "--controller-delay",
+                                       "0.002"))
+    assert slow.returncode in (0, 1), slow.stdout + slow.stderr
+    slow_stats = json.loads((late / "sim_stats.json").read_text())
+    assert slow_stats["deadline_misses"] >= 0.9 * slow_stats["ticks"]
+    assert "Traceback" not in proc.stderr + slow.stderr
