@@ -23,6 +23,26 @@ from biped_core.paths import LIBRARY_SPEC_FILE, PAPER_RESULTS_FILE, read_yaml  #
 from biped_core.settings import StepSettings  # noqa: E402
 
 
+def _shared_dir(tmp_path_factory) -> Path:
+    """A folder common to the pytest workers of this session."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(autouse=True)
+def machine_share(request, tmp_path_factory):
+    """A test marked wall_clock (it meets wall-clock deadlines) has the machine to itself: it
+    holds the session's machine lock exclusively, every other test holds it shared, so the
+    other pytest worker waits between its tests. (Two ROS systems side by side on two cores
+    starve a free-running loop for tens of milliseconds: its walk then falls, as a robot's
+    would, and the test would measure the neighbour, not the mode.)"""
+    import fcntl
+    alone = request.node.get_closest_marker("wall_clock") is not None
+    with open(_shared_dir(tmp_path_factory) / "machine.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        yield
+
+
 @pytest.fixture(scope="session")
 def params():
     return load_params()
@@ -57,12 +77,12 @@ def demo_runs(tmp_path_factory):
     import fcntl
 
     import rosutil
-    shared = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        shared = shared.parent                      # common to the workers of this session
+    shared = _shared_dir(tmp_path_factory)
     runs = [shared / "demo" / f"demo{i}" for i in range(2)]
-    with open(shared / "demo.lock", "w") as lock:
+    with open(shared / "demo.lock", "w") as lock, \
+            open(shared / "machine.lock", "w") as machine:
         fcntl.flock(lock, fcntl.LOCK_EX)
+        fcntl.flock(machine, fcntl.LOCK_SH)         # (a session fixture: before machine_share)
         if not (shared / "demo" / "done").exists():
             for i, out in enumerate(runs):
                 out.mkdir(parents=True, exist_ok=True)

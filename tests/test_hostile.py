@@ -98,6 +98,9 @@ def test_two_systems_on_one_domain_are_caught(tmp_path):
 
 
 MODES = {"lockstep": (), "free-running": ("--free-running",)}
+# The free-running runs meet wall-clock deadlines: they run alone (conftest: wall_clock).
+MODE_PARAMS = [pytest.param("lockstep"),
+               pytest.param("free-running", marks=pytest.mark.wall_clock)]
 
 
 def walking_launcher(tmp_path, settle: float = 2.0, mode: str = "lockstep"):
@@ -111,7 +114,7 @@ def walking_launcher(tmp_path, settle: float = 2.0, mode: str = "lockstep"):
 
 
 # ---- 2. any failed node fails the run ------------------------------------------------------
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", MODE_PARAMS)
 @pytest.mark.parametrize("victim", ["gait_manager_node", "biped_sim_node", "biped_recorder"])
 def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim, mode):
     proc, log = walking_launcher(tmp_path, mode=mode)
@@ -127,7 +130,7 @@ def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim, mode):
 
 
 # ---- 3. signals ----------------------------------------------------------------------------
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", MODE_PARAMS)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig, mode):
     proc, log = walking_launcher(tmp_path, mode=mode)
@@ -165,7 +168,7 @@ def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(t
         assert "interrupted before the recorder had written" in text
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", MODE_PARAMS)
 def test_children_never_outlive_a_killed_launcher(tmp_path, mode):
     proc, _ = walking_launcher(tmp_path, settle=0.0, mode=mode)
     proc.kill()

@@ -179,7 +179,7 @@ def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
     import rosutil
     port = free_port()
     scenario = tmp_path / "walk.yaml"
-    scenario.write_text("gait: gait1\nsteps: 40\n")
+    scenario.write_text("gait: gait1\nsteps: 1000\n")     # stopped below, once served
     out = tmp_path / "run"
     proc = rosutil.start_launcher(out, "--scenario", str(scenario), "--foxglove", str(port))
     try:
@@ -193,7 +193,10 @@ def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
         assert ws is not None, (tmp_path / "run.log").read_text()
         channel, got = None, None
         while got is None and time.monotonic() < deadline:
-            frame = ws.recv()
+            try:
+                frame = ws.recv()
+            except websocket.WebSocketTimeoutException:   # a loaded machine: wait on
+                continue
             if isinstance(frame, str):
                 op = json.loads(frame)
                 for ch in op.get("channels", []) if op["op"] == "advertise" else []:

@@ -77,6 +77,7 @@ def test_a_heavier_torso_is_the_plants_alone_and_the_log_says_so(tmp_path):
     assert "Traceback" not in sim_args
 
 
+@pytest.mark.wall_clock
 def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     """On the wall clock the demo still transitions to gait 1 and walks every step validly;
     its deadline misses are counted per step (the report's column, the statistics' total),

@@ -13,7 +13,8 @@ PARAMETERS = (
     ("lockstep_timeout", 5.0, "wall seconds to wait for a torque [s]"),
     ("match_timeout", 5.0, "wall seconds a reset waits for DDS to match the lockstep topics [s]"),
     ("readers", 1, "readers of the state and the impacts a reset waits for: the controller, and "
-                   "the recorder when one records (a run it missed the start of is lost)"),
+                   "the recorder when one records, which must read the markers too (a run it "
+                   "missed the start of is lost)"),
     ("max_steps", 0, "stop after this many steps (0: no limit)"),
     ("breakpoints", [0], "pause before publishing these impacts, until ~/resume (0: none)"),
     ("joint_state_every", 10, "publish /joint_states every n ticks"),

@@ -66,9 +66,11 @@ class PlantTopics:
         self.statuses.publish(T.status_msg(code, reason, run_id, step, t, ended, misses))
 
     def readers_matched(self, need: int) -> bool:
-        """``need`` readers of the state and of the impacts are matched."""
+        """``need`` readers of the state and of the impacts are matched, and ``need - 1`` of
+        the markers (the recorder: the controller does not read them)."""
         return self.state.get_subscription_count() >= need and \
-            self.impacts.get_subscription_count() >= need
+            self.impacts.get_subscription_count() >= need and \
+            self.markers.pub.get_subscription_count() >= need - 1
 
 
 def push_impulse(impulse, limit: float) -> np.ndarray:

@@ -92,7 +92,6 @@ def node_parameters(args, scenario: Scenario | None, cond, out: Path) -> dict[st
         T.SIM_NODE: {"autostart": False, "gait": sc.gait,
                      "lockstep": not (sc.free_running or args.free_running),
                      "max_steps": sc.steps if scenario else 0,
-                     "readers": 1 if args.no_record else 2,
                      "breakpoints": sc.breakpoints or [0],
                      "stats_file": str((out / "sim_stats.json").resolve()),
                      "engine": str(spec.engine), "plant_params": plant_file,

@@ -114,6 +114,8 @@ class System:
             params = dict(self.overrides.get(name, {}))
             if name == T.RECORDER_NODE:
                 params["output"] = str(self.log_path.resolve())
+            if name == T.SIM_NODE:          # a reset waits for the recorder as well
+                params.setdefault("readers", 2 if self.record else 1)
             cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
                    *_param_args(params)]
             env[STACK_FILE_ENV] = str(self.stack_path(name))
