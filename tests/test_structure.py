@@ -53,10 +53,8 @@ def project_imports() -> dict[str, set[str]]:
     return graph
 
 
-def test_no_module_imports_a_module_that_imports_it_back():
-    graph = project_imports()
-    assert {"biped_core.plant", "biped_core.hybrid", "biped_bringup.tools.cli",
-            "biped_bringup.log.replay", "biped_sim_node.node"} <= set(graph)
+def assert_acyclic(graph: dict[str, set[str]]) -> None:
+    """No import cycle in ``graph`` (module -> the modules it imports): depth first."""
     state: dict[str, int] = {}
 
     def visit(n, trail):
@@ -69,6 +67,13 @@ def test_no_module_imports_a_module_that_imports_it_back():
     for n in sorted(graph):
         if n not in state:
             visit(n, [])
+
+
+def test_no_module_imports_a_module_that_imports_it_back():
+    graph = project_imports()
+    assert {"biped_core.plant", "biped_core.hybrid", "biped_bringup.tools.cli",
+            "biped_bringup.log.replay", "biped_sim_node.node"} <= set(graph)
+    assert_acyclic(graph)
 
 
 def core_imports() -> dict[str, set[str]]:
@@ -93,18 +98,7 @@ def core_imports() -> dict[str, set[str]]:
 def test_no_import_cycle_among_core_modules():
     graph = core_imports()
     assert {"constraints", "plant", "hybrid", "transition", "gait_design"} <= set(graph)
-    state: dict[str, int] = {}
-
-    def visit(n, trail):
-        state[n] = 1
-        for d in sorted(graph.get(n, ())):
-            assert state.get(d) != 1, f"import cycle: {' -> '.join(trail + [n, d])}"
-            if d not in state:
-                visit(d, trail + [n])
-        state[n] = 2
-    for n in sorted(graph):
-        if n not in state:
-            visit(n, [])
+    assert_acyclic(graph)
 
 
 def test_every_module_is_small():

@@ -6,15 +6,14 @@ timeout on that wait ends the run with LOCKSTEP_TIMEOUT. Free-running (``lockste
 within a step, the state of tick k is published when the wall clock reaches t_k; the torque
 that answers it before t_k + dt acts over [t_k, t_k + dt] (the next state is computed as
 soon as it comes, and published at its time), and a tick without one in time is a deadline
-miss, counted per step: it runs on the latest torque received, as a robot's drive holds its
-last command (of each physical joint). At a run's start and at each impact the clock waits
-for the first torque of the step (the drives are armed by it): the step-to-step planner
-(the gait manager's step command) runs between the steps, as in the lockstep loop, and that
-wait is measured (``impact_wait_ms``). The plant is ``biped_core.plants``'.
+miss, counted per step: it runs on the latest torque received (of each physical joint), as
+a robot's drive holds its last command. At a run's start and at each impact the clock waits
+for the step's first torque (it arms the drives; the gait manager plans between the steps,
+as in lockstep); that wait is measured (``impact_wait_ms``). Plant: ``biped_core.plants``.
 
-The simulator knows nothing of controllers, gains or gaits beyond what its messages say: a
-reset names a gait for its initial state and step time, and every message of a run carries
-the run's identity (``run_id``), so that traffic of another run is dropped and reported.
+It knows nothing of controllers, gains or gaits beyond its messages: a reset names a gait for
+its initial state and step time; every message carries its run's ``run_id`` (another run's
+traffic is dropped and reported).
 """
 from __future__ import annotations
 
@@ -137,9 +136,10 @@ class SimNode(Node):
                 print(f"biped_sim_node: {error}", file=sys.stderr)
 
     def close(self) -> None:
-        """A stop (a signal) ends the run under way: its statistics are written too."""
+        """A stop ends the run under way: its statistics written, its messages delivered."""
         if self.running:
             self.write_stats()
+        self.out.wait_delivered()
 
     def partners_matched(self) -> bool:
         """DDS has matched the lockstep topics' other ends: ``readers`` readers of the state

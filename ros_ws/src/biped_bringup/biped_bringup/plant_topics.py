@@ -65,6 +65,20 @@ class PlantTopics:
                misses: int) -> None:
         self.statuses.publish(T.status_msg(code, reason, run_id, step, t, ended, misses))
 
+    def wait_delivered(self, timeout: float = 2.0) -> bool:
+        """Wait (at most ``timeout`` s per topic) until every reliable reader has acknowledged
+        what was published: a stop right after a run's end would otherwise tear down the
+        writers while a lagging recorder still misses the last impact. False if it timed
+        out or the context is gone."""
+        from rclpy.duration import Duration
+        ok = True
+        for pub in (self.impacts, self.statuses, self.state, self.markers.pub):
+            try:
+                ok = pub.wait_for_all_acked(Duration(seconds=timeout)) and ok
+            except Exception:           # noqa: BLE001 - the context ended (a signal): give up
+                return False
+        return ok
+
     def readers_matched(self, need: int) -> bool:
         """``need`` readers of the state and of the impacts are matched, and ``need - 1`` of
         the markers (the recorder: the controller does not read them)."""

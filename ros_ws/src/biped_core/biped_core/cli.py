@@ -9,12 +9,10 @@ traceback (``BIPED_DEBUG=1`` shows one for an internal error).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from . import commands as C
 from . import study_commands as S
-from .errors import BipedError, ComputationError
 from .modes import Engine, SimMode
 from .paths import paper_experiment
 from .processes import say
@@ -258,32 +256,14 @@ def sweep_pairs(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     from .parallel import cluster, parse_cluster, set_quiet
     args = build_parser().parse_args(sweep_pairs(sys.argv[1:] if argv is None else argv))
-    try:
+
+    def work():
         spec = getattr(args, "cluster", "local")
         parse_cluster(spec)                      # a bad --cluster is refused before any work
         set_quiet(getattr(args, "quiet", False))
         with cluster(spec, announce=say):
             args.func(args)
-        sys.stdout.flush()
-    except BrokenPipeError:                     # the reader went away (| head): quietly
-        C.stdout_closed()
-        return 0
-    except ComputationError as exc:             # valid input, a goal not reached
-        say(f"biped: failed: {exc}")
-        return 1
-    except BipedError as exc:
-        say(f"biped: error: {exc}")
-        return 2
-    except KeyboardInterrupt:                   # Ctrl-C, SIGTERM or SIGHUP (processes.run)
-        say("biped: interrupted")
-        return 130
-    except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
-        if os.environ.get("BIPED_DEBUG"):
-            raise
-        say(f"biped: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows the "
-            f"traceback)")
-        return 1
-    return 0
+    return C.exit_status("biped", work)
 
 
 if __name__ == "__main__":

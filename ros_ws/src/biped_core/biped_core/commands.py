@@ -257,3 +257,33 @@ def stdout_closed() -> None:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     except OSError:
         pass
+
+
+def exit_status(prog: str, work) -> int:
+    """Run ``work()`` (returning a status, or None for 0) and turn how it ends into the exit
+    status of ``prog`` with at most one line on stderr: bad input 2, a goal not reached 1,
+    interrupted (Ctrl-C, SIGTERM, SIGHUP) 130, a closed pipe quiet, an internal error 1
+    (``BIPED_DEBUG=1`` re-raises it for its traceback)."""
+    import os
+    try:
+        code = work()
+        sys.stdout.flush()
+        return code or 0
+    except BrokenPipeError:                     # the reader went away (| head): quietly
+        stdout_closed()
+        return 0
+    except ComputationError as exc:             # valid input, a goal not reached
+        say(f"{prog}: failed: {exc}")
+        return 1
+    except BipedError as exc:
+        say(f"{prog}: error: {exc}")
+        return 2
+    except KeyboardInterrupt:                   # Ctrl-C, SIGTERM or SIGHUP (processes.run)
+        say(f"{prog}: interrupted")
+        return 130
+    except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
+        if os.environ.get("BIPED_DEBUG"):
+            raise
+        say(f"{prog}: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows the "
+            f"traceback)")
+        return 1

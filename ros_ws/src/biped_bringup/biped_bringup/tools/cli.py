@@ -222,31 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from biped_core.errors import BipedError, ComputationError
-    try:
+    from biped_core.commands import exit_status
+
+    def work():
         _imports()
-        code = args.func(args)
-        sys.stdout.flush()
-        return code
-    except BrokenPipeError:             # the reader went away (| head): quietly
-        from biped_core.commands import stdout_closed
-        stdout_closed()
-        return 0
-    except ComputationError as exc:     # a computation that did not reach its goal
-        say(f"biped-ros: failed: {exc}")
-        return 1
-    except BipedError as exc:
-        say(f"biped-ros: error: {exc}")
-        return 2
-    except KeyboardInterrupt:
-        say("biped-ros: interrupted")
-        return 130
-    except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
-        if os.environ.get("BIPED_DEBUG"):
-            raise
-        say(f"biped-ros: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows "
-            f"the traceback)")
-        return 1
+        return args.func(args)
+    return exit_status("biped-ros", work)
 
 
 if __name__ == "__main__":
