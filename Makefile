@@ -12,7 +12,7 @@ WS_SOURCES := $(shell find ros_ws/src $(NODE_PKGS) -type f \
 	\( -name '*.py' -o -name '*.msg' -o -name '*.srv' -o -name '*.xml' -o -name '*.txt' \
 	   -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
-.PHONY: setup demo test bench soak clean
+.PHONY: setup demo test bench soak container-test clean
 
 setup: $(STAMP_VENV) $(STAMP_WS)
 
@@ -49,6 +49,10 @@ bench: setup
 
 soak: setup
 	$(ENV) python -m pytest -q -s -m soak -o addopts="" tests/test_soak.py
+
+# Builds docker/Dockerfile and walks the demo in it, then under compose (tools/container_test.sh).
+container-test: setup
+	tools/container_test.sh
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -1,25 +1,26 @@
-# The biped gait-transition system on the official ROS 2 Jazzy image.
-# Untested here: the development machines have no Docker engine (see README).
-FROM ros:jazzy-ros-base
+# The biped gait-transition system on Debian bookworm, set up by the project's own
+# `make setup` (the pinned wheels of requirements.txt: no second list of versions here).
+#
+#   podman build -f docker/Dockerfile -t biped:latest .                 # from the index
+#   podman build -v WHEELHOUSE:/wheelhouse:ro -f docker/Dockerfile ...  # offline, from
+#                                         # `pip download -r requirements.txt -d WHEELHOUSE`
+#
+# BASE is debian:bookworm-slim where a registry is reachable; `make container-test` tags
+# an image it imports from debootstrap with that name where none is.
+ARG BASE=debian:bookworm-slim
+FROM ${BASE}
 
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        python3-pip python3-numpy python3-scipy python3-yaml python3-matplotlib \
-        ros-jazzy-rmw-fastrtps-cpp \
+        python3.11 python3.11-venv python3.11-dev make cmake g++ ca-certificates \
     && rm -rf /var/lib/apt/lists/*
-# Pinocchio, MCAP, Pillow, tqdm and Dask from PyPI, at the versions of requirements.txt.
-RUN pip3 install --break-system-packages pin==4.1.0 mcap==1.6.0 mcap-ros2-support==0.6.0 \
-        pillow==13.0.0 tqdm==4.70.1 dask==2026.8.0 distributed==2026.8.0 psutil==7.2.2
 
-WORKDIR /ws
-COPY ros_ws/src ros_ws/src
-COPY biped_sim_node biped_sim_node
-COPY controller_node controller_node
-COPY gait_manager_node gait_manager_node
-RUN . /opt/ros/jazzy/setup.sh && cd ros_ws && \
-    colcon build --base-paths src ../biped_sim_node ../controller_node ../gait_manager_node \
-        --cmake-args -DBUILD_TESTING=OFF
+WORKDIR /biped
+COPY . .
+# From the wheelhouse mounted at /wheelhouse when there is one, else from the index.
+RUN if [ -n "$(ls -A /wheelhouse 2>/dev/null)" ]; then \
+        export PIP_NO_INDEX=1 PIP_FIND_LINKS=/wheelhouse; fi; \
+    make setup PYTHON=python3.11 && rm -rf ros_ws/log /root/.cache
 
-ENV RMW_IMPLEMENTATION=rmw_fastrtps_cpp
-COPY docker/entrypoint.sh /entrypoint.sh
-ENTRYPOINT ["/entrypoint.sh"]
-CMD ["ros2", "run", "biped_sim_node", "biped_sim_node"]
+ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+ENTRYPOINT ["/biped/docker/entrypoint.sh"]
+CMD ["biped-ros", "launch", "--scenario", "ros_ws/src/biped_bringup/config/demo_scenario.yaml", "--out", "/runs/demo", "--report"]

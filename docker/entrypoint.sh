@@ -1,6 +1,7 @@
 #!/bin/bash
-# Source ROS and the workspace, then run the given command.
+# The project's environment (the venv, the ROS wheels' libraries, the workspace), then the
+# command: `biped-ros launch ...`, a node's installed entry point, or `biped ...`.
 set -e
-. /opt/ros/jazzy/setup.bash
-. /ws/ros_ws/install/setup.bash
+cd /biped
+. tools/env.sh
 exec "$@"

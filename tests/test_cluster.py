@@ -51,8 +51,13 @@ def test_a_worker_lost_mid_sweep_changes_nothing(params, library):
         sweep = threading.Thread(target=lambda: result.update(maps=robustness_maps(
             params, library, ["gait1"], ["adaptive"], sizes, samples, steps=15)))
         sweep.start()
-        time.sleep(3.0)                                 # some tasks under way or done
-        os.kill(next(iter(pids.values())), 9)
+        victim, pid = next(iter(pids.items()))
+        deadline, busy = time.monotonic() + 120.0, False
+        while not busy and time.monotonic() < deadline:   # the victim holds a task now
+            busy = bool(client.processing().get(victim))
+            time.sleep(0.05)
+        assert busy, "no task ever ran on the victim worker"
+        os.kill(pid, 9)
         sweep.join(600)
     assert not sweep.is_alive()
     assert result["maps"] == expected

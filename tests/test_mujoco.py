@@ -190,3 +190,15 @@ def test_controller_and_gait_manager_import_nothing_of_any_engine():
         text = (root / node).read_text()
         for word in ("plant_params", "PlantInfo", "PlantSpec", "mujoco_", "load_overlay"):
             assert word not in text, (node, word)
+
+
+def test_a_robustness_map_on_mujoco_starts_around_the_engines_own_orbit(params, library):
+    """The starts of a map lie around the orbit the walk aims at: on MuJoCo with its own
+    gains, the engine's. (From the design model's x*, 0.3 away, no start of 0.05 rad/s
+    converged: every walk fell in its first step.)"""
+    from biped_core.plants import conditions
+    from biped_core.robustness import robustness_maps
+    cond = conditions(params, "mujoco", None, [], 0, False, (0.0, 0.0), 0, "own")
+    m = robustness_maps(params, library, ["gait1"], ["adaptive"], sizes=(0.05,), samples=2,
+                        steps=14, mode=SimMode.SAMPLED, cond=cond)[0]
+    assert m["per_size"][0]["converged"] == 2, m["per_size"][0]

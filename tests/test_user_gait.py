@@ -70,6 +70,7 @@ def test_each_neighbour_walks_to_the_new_gait(user_library, source):
     assert d["physically_valid"] and d["fell"] is None and d["steps_to_converge"] is not None
 
 
+@pytest.mark.ros
 def test_walk_to_the_new_gait_over_ros(user_library, tmp_path):
     from biped_interfaces.srv import ListGaits, ResetSimulation, TransitionToGait
     lib = str(user_library[0])
@@ -90,6 +91,7 @@ def test_walk_to_the_new_gait_over_ros(user_library, tmp_path):
         assert not any(m.status == RunStatus.CONSTRAINT_VIOLATED for m in c.status_history)
 
 
+@pytest.mark.ros
 def test_the_launcher_takes_the_user_library(user_library, tmp_path):
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump({"gait": "gait2", "steps": 12, "calls": [

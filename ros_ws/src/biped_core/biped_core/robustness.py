@@ -73,18 +73,21 @@ def robustness_maps(params, lib: GaitLibrary, gaits: list[str], policies: list[s
                     all_velocities: bool = False, mode: SimMode = SimMode.CONTINUOUS,
                     cond=None) -> list[dict]:
     """One map per (gait, policy): for each size s, ``samples`` seeded random directions d
-    in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1), walk up
+    in the velocity space of dq3..dq8 (or of all dq), start at x* + s d (|d| = 1; x* of the
+    mode, and the engine's own where the library holds it, as ``model_error.sweep``), walk up
     to ``steps`` steps, and count the starts that converge (the convergence tolerance of
     the parameter file) without a fall and without breaking a physical constraint."""
     dim = 8 if all_velocities else 6
     starts = directions(seed, sizes, samples, dim)
     tasks, owners = [], []
+    engine = cond.plant.engine if cond is not None else "rigid"
+    refs = lib.references(mode, params.control.control_rate, engine)
     for gait in gaits:
         g = lib.gait(gait)
         sub = GaitLibrary({gait: g}, {}, path=lib.path)     # what a task needs, no more
         for policy in policies:
             for s, d in starts:
-                x0 = g.x_star.copy()
+                x0 = refs[gait].copy()      # the walk's reference: the engine's own orbit
                 x0[NX - dim:] += s * d
                 tasks.append((params, sub, gait, policy, steps, x0, mode, cond))
                 owners.append((gait, policy, s))

@@ -2,6 +2,7 @@
 
     biped-ros launch [--scenario FILE] [--out DIR] [--domain-id N] [--report] [--foxglove PORT]
                      [--engine E] [--plant-params FILE] [--free-running] ...
+    biped-ros scenario FILE --out DIR        (against nodes started elsewhere: compose)
     biped-ros transition GAIT [--no-transition-controller] [--baseline direct|naive]
     biped-ros status | gaits | policy POLICY
     biped-ros replay LOG.mcap [--rate R]
@@ -49,6 +50,11 @@ def _print(data: dict) -> None:
 def cmd_launch(args) -> int:
     from biped_bringup.tools.launch import run
     return run(args)
+
+
+def cmd_scenario(args) -> int:
+    from biped_bringup.tools.launch import attach
+    return attach(args)
 
 
 def cmd_transition(args) -> int:
@@ -188,6 +194,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("launch", help="start the nodes and the recorder (and run a scenario)")
     _launch_options(p)
     p.set_defaults(func=cmd_launch)
+    p = sub.add_parser("scenario", help="run a scenario against nodes started elsewhere "
+                       "(the compose file), on this shell's ROS_DOMAIN_ID")
+    p.add_argument("scenario", help="scenario YAML")
+    p.add_argument("--out", required=True, help="folder for run.json")
+    p.add_argument("--library", help="gait library the scenario is checked against")
+    p.add_argument("--no-record", action="store_true", help="no recorder runs: do not wait "
+                   "for one")
+    p.add_argument("--timeout", type=float, default=120.0, help="wait this long at most for "
+                   "the nodes [s]")
+    p.set_defaults(func=cmd_scenario)
     p = sub.add_parser("transition", help="request a transition to GAIT")
     p.add_argument("gait", help="the gait to walk to (through the library's transitions)")
     p.add_argument("--no-transition-controller", action="store_true",

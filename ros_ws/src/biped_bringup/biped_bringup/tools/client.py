@@ -6,6 +6,8 @@ import json
 import os
 import time
 from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
@@ -112,6 +114,17 @@ class Client(Node):
                 raise BipedError(f"the system did not come up within {timeout:g} s; missing: "
                                  f"{', '.join(missing)}")
             self.spin(0.1)
+
+
+@dataclass
+class Remote:
+    """Nodes started elsewhere (the compose file's containers, ``ros2 run``): a scenario sees
+    them only through their topics, and the log is their recorder's."""
+    out_dir: Path
+    record: bool = True
+
+    def dead(self) -> dict[str, int]:
+        return {}
 
 
 def make_request(call: str, args: dict):

@@ -231,6 +231,36 @@ def run(args) -> int:
     return code
 
 
+def attach(args) -> int:
+    """``biped-ros scenario``: a scenario run against nodes started elsewhere (the compose
+    file's containers) on this shell's domain, its simulator started with the scenario's
+    ``breakpoints`` and ``max_steps``; run.json in ``--out``; the exit status of a launch."""
+    import rclpy
+
+    from biped_bringup.nodeutil import init_rclpy
+    from biped_bringup.tools.client import Client, Remote, run_scenario
+    from biped_core.library import load_library
+    scenario = load_scenario(args.scenario)
+    scenario.check(load_library(args.library), args.scenario)
+    out, _ = run_folder(args.out)
+    init_rclpy()
+    client = Client("biped_scenario")
+    remote = Remote(out, record=not args.no_record)
+    try:
+        client.wait_ready(remote, args.timeout)
+        say("biped-ros: all nodes ready", err=False)
+        result = run_scenario(client, remote, scenario, say=lambda m: say(m, err=False))
+    finally:
+        client.destroy_node()
+        rclpy.try_shutdown()
+    say(f"biped-ros: {result['status']} after {result['steps']} steps"
+        + (f": {result['reason']}" if result["reason"] else ""), err=False)
+    code, line = outcome(result, None, False, scenario, [])
+    if line:
+        say(f"biped-ros: {line}")
+    return code
+
+
 def walk_until_stopped(client, system, gait: str) -> str | None:
     """Walk ``gait`` until a signal (KeyboardInterrupt); returns why the run failed if it
     did first: a node that died, or a run that ended by itself (a fall, a fault, a lockstep
