@@ -136,3 +136,37 @@ def test_every_promised_status_is_in_the_readme():
     readme = (ROOT / "README.md").read_text()
     for row in ("| 0 |", "| 1 |", "| 2 |", "| 130 |"):
         assert row in readme
+
+
+def test_an_unreachable_scheduler_is_named_at_once():
+    """--cluster tcp://...: the line saying what it waits for, and for how long, comes before
+    the wait (then Ctrl-C ends it: 130)."""
+    proc = subprocess.Popen(["biped", "robustness", "--gait", "gait1", "--cluster",
+                             "tcp://127.0.0.1:9"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env_for(None), cwd=ROOT)
+    try:
+        first = proc.stderr.readline()
+        assert "tcp://127.0.0.1:9" in first and "giving up after 30 s" in first, first
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_bench_takes_json_as_every_subcommand_does():
+    from biped_core.cli import build_parser
+    args = build_parser().parse_args(["bench", "--json"])
+    assert args.json
+
+
+@pytest.mark.ros
+def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
+    import re
+
+    from biped_bringup.tools.domains import LOCK_DIR
+    proc = run(["biped-ros", "launch", "--out", str(tmp_path / "run"), "--scenario",
+                scenario(tmp_path, "gait: gait1\nsteps: 2\n")])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", proc.stdout).group(1))
+    assert not (LOCK_DIR / f"domain-{domain}.lock").exists()

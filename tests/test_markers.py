@@ -248,3 +248,22 @@ def test_a_log_is_read_through_keeping_only_what_is_asked(log):
     assert np.array_equal(cols.values, [list(s.q) + list(s.dq) for s in states])
     assert np.array_equal(cols.steps, [s.step_index for s in states])
     assert np.array_equal(cols.t, [stamp(s) for s in states])
+
+
+def test_a_long_runs_figures_draw_a_bounded_number_of_its_ticks():
+    """Ticks.of_run(run, at_most): every n-th tick of the run, in stamp order, n the smallest
+    stride that keeps at most ``at_most``; a short run is kept whole."""
+    from types import SimpleNamespace
+
+    from biped_core.animation import Ticks
+    ticks = Ticks.torques()
+    for i in reversed(range(10_000)):           # out of order, two runs interleaved
+        for run in (1, 2):
+            stamp = SimpleNamespace(sec=i // 1000, nanosec=(i % 1000) * 1_000_000)
+            ticks.add(SimpleNamespace(header=SimpleNamespace(stamp=stamp), run_id=run,
+                                      step_index=i // 300, effort=[float(i)] * 6))
+    whole = ticks.of_run(1)
+    assert len(whole) == 10_000 and np.all(np.diff(whole.t) > 0)
+    some = ticks.of_run(1, at_most=3000)
+    assert len(some) == 2500 and np.array_equal(some.values[:, 0], np.arange(0, 10_000, 4))
+    assert len(ticks.of_run(2, at_most=20_000)) == 10_000

@@ -3,6 +3,7 @@ the free-running simulator (the nodes as separate processes)."""
 from __future__ import annotations
 
 import json
+import subprocess
 
 import numpy as np
 import pytest
@@ -53,6 +54,13 @@ def test_the_demo_on_mujocos_contact_ends_with_an_honest_status(tmp_path, params
         assert rows[5]["mode"] == "transition" and rows[-1]["gait"] == "gait1"
     else:
         assert "biped-ros: the run" in proc.stderr
+        # biped report of the log says how the run ended, in one line, not only in JSON.
+        rep = subprocess.run(["biped", "report", str(out / "run.mcap"), "--out",
+                              str(tmp_path / "rep")], capture_output=True, text=True,
+                             timeout=300)
+        said = rep.stdout + rep.stderr
+        assert any(f in said for f in ("the run FELL", "the run broke a physical constraint",
+                                       f"the run ended {run['status']}")), said
     assert "Traceback" not in proc.stderr + "".join(
         p.read_text() for p in (out / "logs").glob("*.log"))
 

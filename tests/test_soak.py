@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -40,6 +41,17 @@ def children(pid: int) -> dict[str, int]:
     return found
 
 
+def peak_rss_mb(args: list[str], env=None) -> float:
+    """The peak resident memory of a command run to its end [MB] (it must succeed)."""
+    code = ("import resource, subprocess, sys; p = subprocess.run(sys.argv[1:], "
+            "capture_output=True); print(p.returncode, "
+            "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                         env=env, timeout=1800).stdout.split()
+    assert out and out[0] == "0", (args, out)
+    return int(out[1]) / 1024.0
+
+
 def test_a_1000_step_run_keeps_every_process_flat(tmp_path):
     scenario = tmp_path / "soak.yaml"
     scenario.write_text(yaml.safe_dump({"gait": "gait2", "steps": STEPS, "policy": "adaptive"}))
@@ -72,3 +84,18 @@ def test_a_1000_step_run_keeps_every_process_flat(tmp_path):
                            "biped_recorder"}
     for name, r in report.items():
         assert r["growth_mb"] < GROWTH_LIMIT_MB, (name, r)
+    # Reading it back: the report and the replay of the 1000-step log need at most 1.5 x
+    # what they need for a 100-step one.
+    short = tmp_path / "short"
+    scenario.write_text(yaml.safe_dump({"gait": "gait2", "steps": 100, "policy": "adaptive"}))
+    assert rosutil.launch(short, scenario=scenario).returncode == 0
+    env = rosutil.env_for(rosutil.fresh_domain())
+    peaks = {}
+    for name, log in (("short", short / "run.mcap"), ("long", out / "run.mcap")):
+        peaks[name] = (peak_rss_mb(["biped", "report", str(log), "--out",
+                                    str(tmp_path / f"report-{name}")]),
+                       peak_rss_mb(["biped-ros", "replay", str(log), "--rate", "0"], env))
+    print(json.dumps({"report_mb": [peaks["short"][0], peaks["long"][0]],
+                      "replay_mb": [peaks["short"][1], peaks["long"][1]]}))
+    assert peaks["long"][0] <= 1.5 * peaks["short"][0], peaks
+    assert peaks["long"][1] <= 1.5 * peaks["short"][1], peaks

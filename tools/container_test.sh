@@ -77,7 +77,7 @@ report_ok() {   # the log of $1 reads as complete and its report rebuilds on the
     quiet .venv/bin/biped report "$1/run.mcap" --out "$1/report-host" || \
         fail "the report of $1/run.mcap on the host"
 }
-. tools/env.sh
+set +u; . tools/env.sh; set -u             # (the workspace's setup files read unset names)
 # 6. the demo in one container, its log in a folder of the host
 step "the demo in one container -> $RUN_ONE"
 mkdir -p "$RUN_ONE"

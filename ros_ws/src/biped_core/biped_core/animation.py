@@ -68,11 +68,16 @@ class Ticks:
                           getattr(msg, "stance_leg", -1)))
         self._buf.extend(self._values(msg))
 
-    def of_run(self, run: int | None) -> TickArrays:
-        rows = np.frombuffer(self._buf, dtype=float).reshape(-1, self.FIELDS + self.width)
-        if run is not None:
-            rows = rows[rows[:, 1] == run]
-        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    def of_run(self, run: int | None, at_most: int | None = None) -> TickArrays:
+        """The ticks of ``run`` in stamp order; with ``at_most``, every n-th of them, n the
+        smallest stride that keeps at most that many (a long log's figures cost what a
+        short one's do)."""
+        buf = np.frombuffer(self._buf, dtype=float).reshape(-1, self.FIELDS + self.width)
+        kept = np.arange(len(buf)) if run is None else np.flatnonzero(buf[:, 1] == run)
+        kept = kept[np.argsort(buf[kept, 0], kind="stable")]
+        if at_most is not None and len(kept) > at_most:
+            kept = kept[::-(-len(kept) // at_most)]
+        rows = buf[kept]                    # the one copy: of the rows kept
         return TickArrays(rows[:, 0].copy(), rows[:, 2].astype(int), rows[:, 3].astype(int),
                           rows[:, self.FIELDS:].copy())
 
@@ -199,6 +204,9 @@ def write_walk_gif(model: BipedModel, walk: LoggedWalk, path: Path) -> int:
     return len(frames_p)
 
 
+MAX_LABELS = 120            # step numbers a footprint figure writes at most
+
+
 def write_footprints(walk: LoggedWalk, path: Path) -> None:
     """The footprints from above, coloured by the gait walked on them, transitions marked."""
     import matplotlib
@@ -207,19 +215,24 @@ def write_footprints(walk: LoggedWalk, path: Path) -> None:
     gaits = sorted(set(walk.gait_of_step.values()))
     colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
     fig, ax = plt.subplots(figsize=(10, 3.2))
+    # One scatter per gait (and one for the transition steps), and at most MAX_LABELS step
+    # numbers: the figure of a long run has as many artists as a short one's.
+    by_gait: dict = {}
     for fp in walk.footprints:
-        g = walk.gait_of_step.get(fp.step)
-        ax.scatter(fp.position[0], fp.position[1], marker="s", s=60,
-                   color=colour.get(g, "k"), label=g)
-        if fp.step in walk.transition_steps:
-            ax.scatter(fp.position[0], fp.position[1], marker="o", s=220, facecolors="none",
-                       edgecolors="red", lw=1.5, label="transition step")
+        by_gait.setdefault(walk.gait_of_step.get(fp.step), []).append(fp.position[:2])
+    for g, xy in by_gait.items():
+        xy = np.array(xy)
+        ax.scatter(xy[:, 0], xy[:, 1], marker="s", s=60, color=colour.get(g, "k"), label=g)
+    marked = np.array([fp.position[:2] for fp in walk.footprints
+                       if fp.step in walk.transition_steps]).reshape(-1, 2)
+    if len(marked):
+        ax.scatter(marked[:, 0], marked[:, 1], marker="o", s=220, facecolors="none",
+                   edgecolors="red", lw=1.5, label="transition step")
+    every = max(1, -(-len(walk.footprints) // MAX_LABELS))
+    for fp in walk.footprints[::every]:
         ax.annotate(str(fp.step), fp.position[:2], textcoords="offset points", xytext=(0, 7),
                     ha="center", fontsize=7)
-    handles, labels = ax.get_legend_handles_labels()
-    uniq = dict(zip(labels, handles))
-    ax.legend(uniq.values(), uniq.keys(), fontsize=8, loc="upper left",
-              bbox_to_anchor=(1.01, 1.0))
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ys = [fp.position[1] for fp in walk.footprints] or [0.0]
     ax.set_ylim(min(ys) - 0.12, max(ys) + 0.12)
     ax.set_xlabel("x [m] (walking direction)")
@@ -256,9 +269,13 @@ def plot_torques(walk: LoggedWalk, t: np.ndarray, U: np.ndarray, path: Path) -> 
         ax.plot(t, U[:, j], lw=0.7)
         ax.set_ylabel(f"{PHYSICAL_JOINTS[j].replace('_', ' ')}\n[N m]", fontsize=8)
         ax.grid(alpha=0.3)
-        for k, ti in enumerate(walk.impact_times, 1):
-            ax.axvline(ti, color="r" if k + 1 in walk.transition_steps else "0.6",
-                       lw=0.9 if k + 1 in walk.transition_steps else 0.4)
+        # One collection per kind of line, not one artist per impact: a long run's figure
+        # then costs the memory of a short one's.
+        marked = [k + 1 in walk.transition_steps for k in range(1, len(walk.impact_times) + 1)]
+        for sel, colour, lw in ((False, "0.6", 0.4), (True, "r", 0.9)):
+            ts = [ti for ti, m in zip(walk.impact_times, marked) if m == sel]
+            if ts:
+                ax.vlines(ts, 0, 1, transform=ax.get_xaxis_transform(), colors=colour, lw=lw)
     axes[-1].set_xlabel("simulation time [s] (grey: impacts; red: the start of a transition "
                         "step)")
     fig.suptitle("Torques of the physical joints")

@@ -40,6 +40,9 @@ REPORT_TOPICS = ("/biped/impact", "/biped/step_command", "/biped/state",
                  "/biped/torque_command", "/biped/status", "/biped/plant")
 
 
+FIGURE_TICKS = 40_000      # states a report's figures draw at most (40 s of a run at 1 kHz)
+
+
 def last_run(log: Log) -> int | None:
     """The run_id of the last reset in the log (its step-0 impact), or None."""
     starts = [m.msg.run_id for m in log.topic("/biped/impact") if m.msg.step_index == 0]
@@ -164,14 +167,21 @@ def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
     run = last_run(log)
     impacts = run_messages(log, "/biped/impact", run)
     t0 = stamp_seconds(impacts[0]) if impacts else 0.0
-    states, torques = state_ticks.of_run(run), torque_ticks.of_run(run)
+    # The figures draw at most FIGURE_TICKS states (every n-th tick of a longer run): a long
+    # log's report then needs the memory of a short one's; the torques are drawn at the
+    # states kept.
+    states, torques = state_ticks.of_run(run, FIGURE_TICKS), torque_ticks.of_run(run)
     if len(states):
         X, steps = states.values, states.steps
         fig, axes = plt.subplots(2, 2, figsize=(10, 8))
+        from matplotlib.collections import LineCollection
+        ks = np.unique(steps)
+        cuts = np.flatnonzero(np.diff(steps)) + 1          # one segment per step
         for ax, i in zip(axes.flat, range(4, 8)):
-            for k in np.unique(steps):
-                sel = steps == k
-                ax.plot(X[sel, i], X[sel, 8 + i], lw=0.8, color=plt.cm.viridis(k / steps.max()))
+            lines = LineCollection(np.split(X[:, [i, 8 + i]], cuts), lw=0.8,
+                                   colors=plt.cm.viridis(ks / steps.max()))
+            ax.add_collection(lines)
+            ax.autoscale()
             ax.plot(X[0, i], X[0, 8 + i], "o", mfc="none", color="k", ms=8)
             ax.set_xlabel(f"q{i + 1} [rad]")
             ax.set_ylabel(f"dq{i + 1}/dt [rad/s]")
