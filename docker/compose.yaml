@@ -4,8 +4,9 @@
 # BIPED_RUN_DIR on the host. Built and run by make container-test:
 #   BIPED_RUN_DIR=$PWD/runs/compose podman-compose -f docker/compose.yaml up \
 #       --exit-code-from scenario
-# (docker compose takes the same file.) Each node starts through its installed entry
-# point, lib/<package>/<executable>, with its parameter file, as biped-ros launch starts it.
+# (docker compose should take the same file: not run here, no Docker engine.) Each node
+# starts through its installed entry point, lib/<package>/<executable>, with its parameter
+# file, as biped-ros launch starts it.
 x-node: &node
   image: ${BIPED_IMAGE:-biped:latest}
   network_mode: host
