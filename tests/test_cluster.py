@@ -2,6 +2,7 @@
 way, a lost worker retried; progress on long work; the robustness atlas."""
 from __future__ import annotations
 
+import contextvars
 import json
 import os
 import pty
@@ -48,8 +49,12 @@ def test_a_worker_lost_mid_sweep_changes_nothing(params, library):
     result: dict = {}
     with parallel.cluster("dask-local:2") as client:
         pids = client.run(os.getpid)                    # worker address -> pid
-        sweep = threading.Thread(target=lambda: result.update(maps=robustness_maps(
-            params, library, ["gait1"], ["adaptive"], sizes, samples, steps=15)))
+        # The cluster is this context's (a context variable): the thread runs in a copy of
+        # it, else its sweep would go to the local pool and no Dask worker would hold a task.
+        ctx = contextvars.copy_context()
+        sweep = threading.Thread(target=lambda: ctx.run(lambda: result.update(
+            maps=robustness_maps(params, library, ["gait1"], ["adaptive"], sizes, samples,
+                                 steps=15))))
         sweep.start()
         victim, pid = next(iter(pids.items()))
         deadline, busy = time.monotonic() + 120.0, False

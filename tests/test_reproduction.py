@@ -49,8 +49,5 @@ def test_readme_table_is_what_the_code_computes(repro):
     block = readme.split("<!-- reproduction:begin -->")[1].split("<!-- reproduction:end -->")[0]
     ours_readme, ours_now = rows(block), rows((repro / "reproduction.md").read_text())
     assert ours_readme.keys() == ours_now.keys() and len(ours_now) >= 15
-    for key, text in ours_now.items():
-        a, b = numbers(ours_readme[key]), numbers(text)
-        assert len(a) == len(b), key
-        for x, y in zip(a, b):
-            assert abs(x - y) <= 2e-3 + 2e-3 * abs(y), (key, ours_readme[key], text)
+    for key, text in ours_now.items():          # to the last printed digit
+        assert numbers(ours_readme[key]) == numbers(text), (key, ours_readme[key], text)

@@ -255,7 +255,7 @@ def sweep_pairs(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     from .parallel import cluster, parse_cluster, set_quiet
-    args = build_parser().parse_args(sweep_pairs(sys.argv[1:] if argv is None else argv))
+    args = C.parse_args(build_parser(), sweep_pairs(sys.argv[1:] if argv is None else argv))
 
     def work():
         spec = getattr(args, "cluster", "local")

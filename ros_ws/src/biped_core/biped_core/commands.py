@@ -259,6 +259,19 @@ def stdout_closed() -> None:
         pass
 
 
+def parse_args(parser, argv):
+    """``parser.parse_args(argv)``; its own exits (``--help``, a usage error) flush stdout
+    first, so that a reader gone away (``| head``) ends them quietly too."""
+    try:
+        return parser.parse_args(argv)
+    except SystemExit:
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            stdout_closed()
+        raise
+
+
 def exit_status(prog: str, work) -> int:
     """Run ``work()`` (returning a status, or None for 0) and turn how it ends into the exit
     status of ``prog`` with at most one line on stderr: bad input 2, a goal not reached 1,

@@ -237,8 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    from biped_core.commands import exit_status
+    from biped_core.commands import exit_status, parse_args
+    args = parse_args(build_parser(), argv)
 
     def work():
         _imports()
