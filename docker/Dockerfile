@@ -9,6 +9,8 @@
 # an image it imports from debootstrap with that name where none is.
 ARG BASE=debian:bookworm-slim
 FROM ${BASE}
+# make container-test removes the project's images a rebuild left untagged, by this label.
+LABEL org.biped-gait-transitions.image="biped"
 
 RUN apt-get update && apt-get install -y --no-install-recommends \
         python3.11 python3.11-venv python3.11-dev make cmake g++ ca-certificates \

@@ -103,4 +103,6 @@ report_ok "$RUN_COMPOSE"
 diff "$RUN_COMPOSE/report-host/steps.md" "$RUN_HOST/report/steps.md" >> "$LOG" 2>&1 || \
     fail "the compose run's step table differs from the host's"
 rm -rf "$RUN_HOST"
+# the project's images an earlier build left untagged (this build replaced them)
+quiet podman image prune -f --filter label=org.biped-gait-transitions.image=biped
 step "passed: $RUN_ONE and $RUN_COMPOSE hold the two runs"
