@@ -238,7 +238,7 @@ class SimNode(Node):
         self.timing.start(self.loop.woke)
         self.timing.lap("wait_take")
         self.timing.round_trip.add(time.monotonic() - self.out.published_at)
-        u = np.asarray(msg.effort, dtype=float)
+        u = T.vector(msg.effort)
         self.timing.lap("convert")
         t0 = time.perf_counter()
         self.advance(u)
@@ -249,7 +249,7 @@ class SimNode(Node):
         plant at once (its state is published at the tick's deadline); any torque of the
         step is what the drive holds from now on."""
         if msg.step_index == self.plant.step:
-            self.last_u = np.asarray(msg.effort, dtype=float)
+            self.last_u = T.vector(msg.effort)
         if not mine or self.outbox is not None:
             return                                   # late, or this tick is done
         self.timing.round_trip.add(time.monotonic() - self.out.published_at)

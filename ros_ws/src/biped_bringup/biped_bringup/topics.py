@@ -13,7 +13,7 @@ from builtin_interfaces.msg import Time
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from biped_core.model import NQ, NU, NX
+from biped_core.model import NQ, NU, NX, theta
 from biped_core.modes import Phase, StepMode
 from biped_core.supervisor import StepPlan
 
@@ -138,7 +138,7 @@ def vector(values) -> np.ndarray:
 
 def finite(values) -> bool:
     """Every value a finite number (a message's array or a numpy vector)."""
-    return bool(np.isfinite(np.asarray(values, dtype=float)).all())
+    return bool(np.isfinite(vector(values)).all())
 
 
 def shared_domain(what: str) -> str:
@@ -159,7 +159,7 @@ def fill_state(msg, plant, run_id: int) -> None:
     msg.impact_settled = plant.impact_settled()
     msg.q = plant.x[:NQ]
     msg.dq = plant.x[NQ:]
-    msg.theta = float(-plant.x[0] - 0.5 * plant.x[2])
+    msg.theta = theta(plant.x[:NQ])
 
 
 def impact_msg(step: int, run_id: int, plant, x_minus, impact, record, limits,
@@ -245,7 +245,7 @@ def sim_status_dict(s, names: dict[int, str]) -> dict:
     """A SimStatus as plain data; ``step`` is the step under way (or the last that ended)."""
     return {"status": names.get(s.status), "reason": s.reason, "run_id": s.run_id,
             "step": s.step_index, "ended": s.ended, "deadline_misses": s.deadline_misses,
-            "time": s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec}
+            "time": stamp_ns(s.header.stamp) * 1e-9}
 
 
 def plan_to_msg(plan: StepPlan, msg) -> None:
