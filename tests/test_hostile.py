@@ -93,8 +93,7 @@ def test_two_systems_on_one_domain_are_caught(tmp_path):
         finally:
             other.stop()
     foreign = [m for m in c.status_history if m.status == RunStatus.FOREIGN_TRAFFIC]
-    assert foreign and ("another run" in foreign[0].reason or
-                        "publishers" in foreign[0].reason), foreign
+    assert foreign and "publishers of /biped/" in foreign[0].reason, foreign
 
 
 MODES = {"lockstep": (), "free-running": ("--free-running",)}
@@ -410,9 +409,14 @@ def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path
         b[pos] ^= 0xFF
         cases[f"flip{i}"] = bytes(b)
     for name, blob in cases.items():
-        path = tmp_path / f"{name}.mcap"
-        path.write_bytes(blob)
-        proc = biped("report", str(path), "--out", str(tmp_path / f"r_{name}"))
+        (tmp_path / f"{name}.mcap").write_bytes(blob)
+    # Two reports at a time (each waits on its own process): the cases are independent.
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(2) as pool:
+        procs = dict(zip(cases, pool.map(lambda name: biped(
+            "report", str(tmp_path / f"{name}.mcap"), "--out", str(tmp_path / f"r_{name}")),
+            cases)))
+    for name, proc in procs.items():
         assert proc.returncode == 2, (name, proc.stdout[-300:], proc.stderr)
         one_clean_line(proc, 2)
         if name == "empty":

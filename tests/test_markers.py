@@ -144,6 +144,51 @@ def test_the_report_animates_the_walk(demo_runs):
     assert summary["walk_gif_frames"] >= 50
 
 
+def _near(img: np.ndarray, pixel: tuple[float, float], colour: str, radius: int = 3) -> int:
+    """How many pixels within ``radius`` of ``pixel`` (column, row) have ``colour`` (the
+    nearest of the figure's marker colours, and within a quantization's reach of it)."""
+    from matplotlib.colors import to_rgb
+    col, row = (int(round(v)) for v in pixel)
+    win = img[max(row - radius, 0):row + radius + 1, max(col - radius, 0):col + radius + 1]
+    ref = np.array(to_rgb(colour)) * 255
+    return int((np.linalg.norm(win - ref, axis=-1) < 45).sum())
+
+
+def test_every_frame_of_the_animation_shows_the_robot_where_the_model_puts_it(demo_runs,
+                                                                               params):
+    """walk.gif has one frame per 1/FPS s of the run, every step of the run is in some frame,
+    and in every frame the stance foot, the swing foot and the torso are drawn at the pixels
+    where the logged state, the model and the world placement put them."""
+    from PIL import Image
+
+    from biped_core.animation import FPS, Ticks, WalkView, frame_ticks
+    from biped_core.report import FIGURE_TICKS, REPORT_TOPICS, last_run, walk_of_run
+    states = Ticks.states()
+    lg = read_log(demo_runs[0] / "run.mcap", topics=REPORT_TOPICS,
+                  slim={"/biped/state": states.add})
+    run = last_run(lg)
+    model, walk = walk_of_run(lg, run, states.of_run(run, FIGURE_TICKS), params)
+    frames = frame_ticks(walk)
+    assert len(frames) == int(np.ceil((walk.t[-1] - walk.t[0]) * FPS - 1e-9))
+    assert set(walk.steps[frames]) == set(walk.steps)          # every step is shown
+    view = WalkView(model, walk)
+    elsewhere = 0                   # the swing foot found where it is 0.3 s later
+    with Image.open(demo_runs[0] / "report" / "walk.gif") as gif:
+        assert gif.n_frames == len(frames)
+        for k, i in enumerate(frames):
+            gif.seek(k)
+            img = np.asarray(gif.convert("RGB"), dtype=float)
+            pts = view.points(i)
+            for name, colour in (("foot_st", view.STANCE_FOOT), ("foot_sw", view.SWING_FOOT),
+                                 ("torso", view.MASS)):
+                assert _near(img, view.pixel(pts[name]), colour) >= 3, (k, name)
+            later = view.points(frames[min(k + 3, len(frames) - 1)])["foot_sw"]
+            elsewhere += _near(img, view.pixel(later), view.SWING_FOOT) >= 3
+    view.close()
+    # The check tells frames apart: a frame's swing foot is mostly not where it is later.
+    assert elsewhere < len(frames) // 2, (elsewhere, len(frames))
+
+
 def test_the_foxglove_layout_shows_the_markers():
     layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
     text = json.dumps(layout)

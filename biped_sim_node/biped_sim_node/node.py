@@ -81,8 +81,6 @@ class SimNode(Node):
                                          lean=True, logger=self.get_logger())
         T.subscription(self, T.GAIT_STATUS, self.on_gait_status)
         T.subscription(self, T.FAULT, self.on_fault)
-        T.subscription(self, T.IMPACT, self.on_other_run)
-        T.subscription(self, T.SIM_STATUS, self.on_other_run)
         T.service(self, ResetSimulation, "~/reset", self.on_reset)
         T.service(self, ApplyPush, "~/push", self.on_push)
         T.service(self, Trigger, "~/resume", self.on_resume)
@@ -288,13 +286,11 @@ class SimNode(Node):
         if self.running and msg.run_id == self.run_id:
             self.end(SimStatus.FAULT, f"{msg.node}: {msg.reason}", int(msg.step_index))
 
-    def on_other_run(self, msg) -> None:
-        """An impact or status of a run this simulator never started: another system."""
-        if msg.run_id not in self.own_runs and self.running:
-            self.end(SimStatus.FOREIGN_TRAFFIC, T.shared_domain(
-                f"messages of another run (run_id {msg.run_id})"))
-
     def on_graph_check(self) -> None:
+        """A second publisher of the lockstep topics: another system (or a replay) on this
+        domain. (Counted in the ROS graph, not by reading this node's own impacts for other
+        runs' ids: a reader of its own transient-local impacts would never acknowledge them,
+        and ``close`` could not know that the recorder has the last one.)"""
         for topic in (T.STATE, T.TORQUE) if self.running else ():
             n = self.count_publishers(topic.name)
             if n > 1:

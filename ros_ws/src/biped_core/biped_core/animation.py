@@ -124,80 +124,137 @@ def _world_points(model: BipedModel, walk: LoggedWalk, i: int) -> dict[str, np.n
     return {k: p + v @ L.T for k, v in body_points(model, walk.x[i]).items()}
 
 
-def write_walk_gif(model: BipedModel, walk: LoggedWalk, path: Path) -> int:
-    """The animation, one frame every 1/FPS s of simulated time (at most MAX_FRAMES);
-    returns the number of frames. Drawn by matplotlib, encoded by Pillow."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from PIL import Image
+def frame_ticks(walk: LoggedWalk) -> np.ndarray:
+    """The state shown in each frame of the animation (an index into ``walk.t``): one frame
+    every 1/FPS s of simulated time, at most MAX_FRAMES."""
     if len(walk.t) == 0:
-        return 0
+        return np.zeros(0, dtype=int)
     times = np.arange(walk.t[0], walk.t[-1], 1.0 / FPS)
     if len(times) > MAX_FRAMES:
         times = np.linspace(walk.t[0], walk.t[-1], MAX_FRAMES)
-    frames = np.searchsorted(walk.t, times).clip(0, len(walk.t) - 1)
-    gaits = sorted(set(walk.gait_of_step.values()))
-    colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
-    fig = plt.figure(figsize=(5.6, 3.6), dpi=72)
-    ax = fig.add_axes((0.0, 0.0, 1.0, 0.92), projection="3d")
-    # The camera follows the robot: the scene is drawn relative to the midpoint of its hips,
-    # in fixed axes, so that the axes, panes and ticks are drawn once and each frame only
-    # draws the robot, its footprints and the title over them (blitting: 4x faster than a
-    # full draw per frame, which redraws every tick label of the 3D axes).
-    ax.set_xlim(-0.6, 0.6)
-    ax.set_ylim(-0.45, 0.45)
-    ax.set_zlim(0.0, 0.65)
-    ax.set_box_aspect((1.2, 0.9, 0.65), zoom=1.25)
-    ax.view_init(elev=12, azim=-70)
-    ax.set_xlabel("Δx [m]")                      # from the hips' midpoint (in the title)
-    ax.set_ylabel("Δy [m]")
-    ax.grid(False)
-    for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
-        pane.fill = False
-    empty = ([], [], [])
-    prints = {g: ax.plot(*empty, ls="none", marker="s", ms=6.3, color=c)[0]
-              for g, c in [*colour.items(), (None, "k")]}
-    links = [ax.plot(*empty, color="0.25", lw=2.5)[0] for _ in LINKS]
-    masses = ax.plot(*empty, ls="none", marker="o", ms=5.0, color="purple")[0]
-    feet = {"foot_st": ax.plot(*empty, ls="none", marker="o", ms=5.5, color="green")[0],
-            "foot_sw": ax.plot(*empty, ls="none", marker="o", ms=5.5, color="darkorange")[0]}
-    moving = [*prints.values(), *links, masses, *feet.values()]
-    title = fig.suptitle("", fontsize=10, y=0.97)
-    fig.canvas.draw()                              # the static scene, once
-    scene = fig.canvas.copy_from_bbox(fig.bbox)
+    return np.searchsorted(walk.t, times).clip(0, len(walk.t) - 1)
 
-    def draw(i):
-        pts = _world_points(model, walk, i)
-        k = int(walk.steps[i])
+
+class WalkView:
+    """The animation's figure. The camera follows the robot: the scene is drawn relative to
+    the midpoint of its hips, in fixed axes, so that the axes, panes and ticks are drawn once
+    and each frame only draws the robot, its footprints and the title over them (blitting:
+    4x faster than a full draw per frame, which redraws every tick label of the 3D axes)."""
+
+    STANCE_FOOT, SWING_FOOT, MASS = "green", "darkorange", "purple"
+
+    def __init__(self, model: BipedModel, walk: LoggedWalk):
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        self.model, self.walk, self._plt = model, walk, plt
+        gaits = sorted(set(walk.gait_of_step.values()))
+        colour = {g: GAIT_COLOURS[i % len(GAIT_COLOURS)] for i, g in enumerate(gaits)}
+        self.fig = fig = plt.figure(figsize=(5.6, 3.6), dpi=72)
+        self.ax = ax = fig.add_axes((0.0, 0.0, 1.0, 0.92), projection="3d")
+        ax.set_xlim(-0.6, 0.6)
+        ax.set_ylim(-0.45, 0.45)
+        ax.set_zlim(0.0, 0.65)
+        ax.set_box_aspect((1.2, 0.9, 0.65), zoom=1.25)
+        ax.view_init(elev=12, azim=-70)
+        ax.set_xlabel("Δx [m]")                      # from the hips' midpoint (in the title)
+        ax.set_ylabel("Δy [m]")
+        ax.grid(False)
+        for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
+            pane.fill = False
+        empty = ([], [], [])
+        self.prints = {g: ax.plot(*empty, ls="none", marker="s", ms=6.3, color=c)[0]
+                       for g, c in [*colour.items(), (None, "k")]}
+        self.links = [ax.plot(*empty, color="0.25", lw=2.5)[0] for _ in LINKS]
+        self.masses = ax.plot(*empty, ls="none", marker="o", ms=5.0, color=self.MASS)[0]
+        self.feet = {"foot_st": ax.plot(*empty, ls="none", marker="o", ms=5.5,
+                                        color=self.STANCE_FOOT)[0],
+                     "foot_sw": ax.plot(*empty, ls="none", marker="o", ms=5.5,
+                                        color=self.SWING_FOOT)[0]}
+        self.moving = [*self.prints.values(), *self.links, self.masses, *self.feet.values()]
+        self.title = fig.suptitle("", fontsize=10, y=0.97)
+        fig.canvas.draw()                              # the static scene, once
+        self.scene = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def points(self, i: int) -> dict[str, np.ndarray]:
+        """The robot's points at state ``i``, relative to the frame's centre (the hips'
+        midpoint on the ground)."""
+        pts = _world_points(self.model, self.walk, i)
         centre = pts["hip_mid"] * np.array([1.0, 1.0, 0.0])
-        shown = {g: [] for g in prints}
+        return {**{k: v - centre for k, v in pts.items()}, "centre": centre}
+
+    def draw(self, i: int) -> None:
+        walk, empty = self.walk, ([], [], [])
+        pts = self.points(i)
+        k, centre = int(walk.steps[i]), pts["centre"]
+        shown = {g: [] for g in self.prints}
         for fp in walk.footprints:
             if fp.step <= k and abs(fp.position[0] - centre[0]) < 0.8:
                 g = walk.gait_of_step.get(fp.step)
-                shown[g if g in prints else None].append(fp.position - centre)
-        for g, line in prints.items():
+                shown[g if g in self.prints else None].append(fp.position - centre)
+        for g, line in self.prints.items():
             line.set_data_3d(*(np.transpose(shown[g]) if shown[g] else empty))
-        for line, (a, b) in zip(links, LINKS):
-            line.set_data_3d(*np.transpose([pts[a] - centre, pts[b] - centre]))
-        masses.set_data_3d(*np.transpose([pts[n] - centre for n in MASSES]))
-        for name, line in feet.items():
-            line.set_data_3d(*np.transpose([pts[name] - centre]))
+        for line, (a, b) in zip(self.links, LINKS):
+            line.set_data_3d(*np.transpose([pts[a], pts[b]]))
+        self.masses.set_data_3d(*np.transpose([pts[n] for n in MASSES]))
+        for name, line in self.feet.items():
+            line.set_data_3d(*np.transpose([pts[name]]))
         gait = walk.gait_of_step.get(k, "?")
-        title.set_text(f"{gait}, step {k}{' (transition)' if k in walk.transition_steps else ''}"
-                       f", t = {walk.t[i]:.2f} s, hips at x = {centre[0]:.2f} m")
-        fig.canvas.restore_region(scene)
-        for artist in moving:
-            ax.draw_artist(artist)
-        fig.draw_artist(title)
+        self.title.set_text(
+            f"{gait}, step {k}{' (transition)' if k in walk.transition_steps else ''}"
+            f", t = {walk.t[i]:.2f} s, hips at x = {centre[0]:.2f} m")
+        self.fig.canvas.restore_region(self.scene)
+        for artist in self.moving:
+            self.ax.draw_artist(artist)
+        self.fig.draw_artist(self.title)
 
+    def image(self):
+        """The frame drawn last, as an RGB image (Pillow)."""
+        from PIL import Image
+        return Image.fromarray(np.asarray(self.fig.canvas.buffer_rgba())).convert("RGB")
+
+    def pixel(self, point: np.ndarray) -> tuple[float, float]:
+        """Where a point relative to the frame's centre lands in the image: (column, row)."""
+        from mpl_toolkits.mplot3d import proj3d
+        x, y, _ = proj3d.proj_transform(*point, self.ax.get_proj())
+        col, up = self.ax.transData.transform((x, y))
+        return float(col), float(self.fig.canvas.get_width_height()[1] - up)
+
+    def close(self) -> None:
+        self._plt.close(self.fig)
+
+
+def gif_palette():
+    """The animation's palette: the figure's own colours exactly (the feet, the masses, the
+    gaits' footprints, black) and a ramp of greys for the rest (links, axes, text and the
+    anti-aliased edges), PALETTE_COLOURS in all. (A palette fitted to a frame's pixels,
+    which are nearly all grey, had turned the orange swing foot grey-brown.)"""
+    from matplotlib.colors import to_rgb
+    from PIL import Image
+    named = [WalkView.STANCE_FOOT, WalkView.SWING_FOOT, WalkView.MASS, "k", *GAIT_COLOURS]
+    colours = [tuple(round(255 * c) for c in to_rgb(n)) for n in named]
+    greys = PALETTE_COLOURS - len(colours)
+    colours += [(v, v, v) for v in np.linspace(0, 255, greys).round().astype(int)]
+    pal = Image.new("P", (1, 1))
+    pal.putpalette([int(c) for rgb in colours for c in rgb])
+    return pal
+
+
+def write_walk_gif(model: BipedModel, walk: LoggedWalk, path: Path) -> int:
+    """The animation, one frame per ``frame_ticks``; returns the number of frames. Drawn by
+    matplotlib (``WalkView``), encoded by Pillow."""
+    from PIL import Image
+    frames = frame_ticks(walk)
+    if len(frames) == 0:
+        return 0
+    view = WalkView(model, walk)
     images = []
     for i in frames:
-        draw(i)
-        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB"))
-    plt.close(fig)
+        view.draw(i)
+        images.append(view.image())
+    view.close()
     # One palette for every frame keeps the file small; Pillow encodes the GIF.
-    palette = images[len(images) // 2].quantize(colors=PALETTE_COLOURS)
+    palette = gif_palette()
     frames_p = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     frames_p[0].save(path, save_all=True, append_images=frames_p[1:], loop=0,
                      duration=int(1000 / FPS), optimize=True)

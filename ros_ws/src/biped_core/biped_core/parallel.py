@@ -57,7 +57,8 @@ def set_quiet(quiet: bool) -> None:
 
 
 class Progress:
-    """done/total, rate and ETA on stderr: tqdm on a terminal, a line per ~10 % otherwise."""
+    """done/total, rate and ETA on stderr: tqdm on a terminal; otherwise a line when the
+    sweep starts (so that a log shows at once what is running) and one per ~10 %."""
 
     def __init__(self, total: int, desc: str | None):
         self.total, self.desc, self.done = total, desc, 0
@@ -75,6 +76,8 @@ class Progress:
             # A terminal that reports no size (a bare pseudo-terminal) still gets a bar.
             self.bar = tqdm(total=total, desc=desc, unit="task", file=sys.stderr, leave=False,
                             ncols=cols if cols > 0 else 80, nrows=rows if rows > 0 else 24)
+        else:
+            print(f"{desc}: 0/{total} tasks", file=sys.stderr, flush=True)
 
     def update(self) -> None:
         self.done += 1

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import constraints as C
 from .animation import (
+    LoggedWalk,
     Ticks,
     logged_walk,
     physical_torques,
@@ -158,6 +159,14 @@ def free_running(summary: dict) -> bool:
     return bool(summary.get("plant")) and not summary["plant"]["lockstep"]
 
 
+def walk_of_run(log: Log, run: int | None, states, params) -> tuple[BipedModel, LoggedWalk]:
+    """The robot model and the world placement of ``run``'s walk, as the figures draw it
+    (``states``: the run's TickArrays of /biped/state)."""
+    commands = {m.step_index: m for m in run_messages(log, "/biped/step_command", run)}
+    model = BipedModel(params.robot)
+    return model, logged_walk(model, states, run_messages(log, "/biped/impact", run), commands)
+
+
 def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
              torque_ticks: Ticks) -> int:
     """The report's figures; returns the number of frames of walk.gif."""
@@ -190,9 +199,7 @@ def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
         fig.tight_layout()
         fig.savefig(out / "phase_portraits.png", dpi=110)
         plt.close(fig)
-    commands = {m.step_index: m for m in run_messages(log, "/biped/step_command", run)}
-    model = BipedModel(params.robot)
-    walk = logged_walk(model, states, impacts, commands)
+    model, walk = walk_of_run(log, run, states, params)
     if len(torques) and len(states):
         t, U = physical_torques(walk, torques, t0)
         plot_torques(walk, t, U, out / "torques.png")
