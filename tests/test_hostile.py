@@ -172,7 +172,10 @@ def test_children_never_outlive_a_killed_launcher(tmp_path, mode):
     proc, _ = walking_launcher(tmp_path, settle=0.0, mode=mode)
     proc.kill()
     proc.wait(10)
-    deadline = time.monotonic() + 10
+    # The guarantee: a child ends by itself at the latest STOP_DEADLINE after its stop (it
+    # gets SIGTERM when the launcher dies); it normally ends within a second or two.
+    from biped_bringup.nodeutil import STOP_DEADLINE
+    deadline = time.monotonic() + STOP_DEADLINE + 5
     while rosutil.no_leftover_processes() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert rosutil.no_leftover_processes() == []

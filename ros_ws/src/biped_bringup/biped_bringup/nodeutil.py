@@ -273,6 +273,17 @@ def spin(node) -> None:
         ex.shutdown(timeout_sec=0.1)
 
 
+def _leave_with_the_system(code: int) -> None:
+    """End the process now, its ``close()`` done but no DDS teardown: its parent (the
+    launcher) is gone, and every node of the system stops at the same moment. Torn down all
+    at once, rclpy's ``destroy_node`` hangs now and then in Fast DDS (measured: a controller
+    stuck there until its deadline ended it, 20 s later); nobody is left to be told."""
+    _discard_stacks()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> None:
     """Create the node, spin it until a stop signal, then call its ``close()`` if it has one.
 
@@ -280,6 +291,7 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     after a signal, 2 with one line on a configuration error, 1 with one line on anything
     else (a node that crashed)."""
     install_stop_handlers(STOP_DEADLINE)
+    parent = os.getppid()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:            # noqa: BLE001 - malformed ROS arguments: one line
@@ -321,6 +333,8 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            if os.getppid() != parent:
+                _leave_with_the_system(code)
             hot = getattr(node, "lockstep_node", None)
             if hot is not None:
                 hot.destroy_node()

@@ -139,6 +139,7 @@ class DesignResult:
     seconds: float
     feasible: bool
     message: str
+    converged: bool = False     # SLSQP ended on its convergence test (not a limit)
 
 
 def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int = 80,
@@ -228,7 +229,8 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
                 f"{fp.residual:.1e}, {'feasible' if feasible else 'INFEASIBLE'} "
                 f"({res.message})")
             cand = DesignResult(fp.x, c, fp.residual, dict(zip(CONSTRAINT_NAMES, g)),
-                                e, i, res.nit, count[0], 0.0, feasible, str(res.message))
+                                e, i, res.nit, count[0], 0.0, feasible, str(res.message),
+                                converged=res.status == 0)
             if best is None or (cand.feasible, -cand.cost) > (best.feasible, -best.cost):
                 best = cand
             if feasible:

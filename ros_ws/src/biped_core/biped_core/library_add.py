@@ -18,7 +18,7 @@ from .errors import BipedError
 from .gait import zero_dynamics_values
 from .gait_design import GaitSpec
 from .library import Gait, GaitLibrary
-from .library_build import design_library_gait, design_transition
+from .library_build import TRANSITION_MAXITER, design_library_gait, transition_task
 from .parallel import pmap
 from .paths import LIBRARY_SPEC_FILE, read_yaml
 
@@ -56,15 +56,10 @@ def neighbours_of(lib: GaitLibrary, step_length: float) -> list[str]:
     return out
 
 
-def _transition_task(task):
-    params, lib, src, dst, maxiter = task
-    return design_transition(params, lib, src, dst, lambda m: None, maxiter=maxiter)
-
-
 def add_gait(params, lib: GaitLibrary, name: str, step_length: float,
              speed: float | None = None, starts: list[str] | None = None,
              torque_bound: float | None = None, maxiter: int = 80, restarts: int = 2,
-             box_scale: float | None = None, transition_maxiter: int = 300,
+             box_scale: float | None = None, transition_maxiter: int = TRANSITION_MAXITER,
              say=None) -> Added:
     """Design the gait ``name`` of ``step_length`` into ``lib`` (in place), with the
     transitions between it and its neighbours."""
@@ -101,7 +96,7 @@ def add_gait(params, lib: GaitLibrary, name: str, step_length: float,
                                                                     + 1e-9))}
     pairs = [p for n in near for p in ((n, name), (name, n))]
     say(f"gait {name}: designing the transitions {', '.join(f'{a}->{b}' for a, b in pairs)}")
-    results = pmap(_transition_task, [(params, lib, a, b, transition_maxiter) for a, b in pairs],
+    results = pmap(transition_task, [(params, lib, a, b, transition_maxiter) for a, b in pairs],
                    desc="transitions")
     for (a, b), tr in zip(pairs, results):
         lib.transitions[(a, b)] = tr

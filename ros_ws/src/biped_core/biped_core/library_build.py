@@ -13,6 +13,7 @@ from .gait_design import GaitSpec, design_gait
 from .hybrid import Simulator
 from .library import Gait, GaitLibrary, TransitionParams, eigen_pairs
 from .modes import SimMode
+from .parallel import pmap
 from .params import number_field
 from .poincare import Linearization, closed_loop_fixed_point, jacobians, periodic_gait
 from .settings import StepSettings
@@ -59,6 +60,7 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
               "cost": res.cost, "margins": {k: float(v) for k, v in res.margins.items()},
               "starts": list(start_names or []), "best_start": res.start,
               "iterations": res.iterations, "evaluations": res.evaluations,
+              "converged": res.converged, "optimizer_message": res.message,
               "box_scale": box_scale,
               "seconds": res.seconds, "optimizer": "scipy.optimize.minimize(method='SLSQP')"}
     gait, _ = characterize(params, name, "designed", res.x_star, res.residual, spec.step_time,
@@ -66,8 +68,11 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
     return gait
 
 
+TRANSITION_MAXITER = 300      # COBYQA's evaluations per phase of a transition's design
+
+
 def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
-                      maxiter: int = 300) -> TransitionParams:
+                      maxiter: int = TRANSITION_MAXITER) -> TransitionParams:
     """xi for src -> dst: within the torque envelope, or else within u_max only. The
     result is kept with its verdict (``info["feasible"]`` and the reasons if not)."""
     say(f"transition {src} -> {dst}: optimizing xi")
@@ -80,6 +85,13 @@ def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
     if not res.feasible:
         say(f"transition {src} -> {dst}: no feasible xi: {'; '.join(res.why_infeasible())}")
     return TransitionParams(src, dst, res.xi, res.summary())
+
+
+def transition_task(task) -> TransitionParams:
+    """One transition's design, as a task of a parallel map: (params, lib, src, dst,
+    maxiter). The transitions of a library are independent of each other."""
+    params, lib, src, dst, maxiter = task
+    return design_transition(params, lib, src, dst, lambda m: None, maxiter=maxiter)
 
 
 def build_library(params, spec: dict, progress=None, transitions: bool = True) -> GaitLibrary:
@@ -119,6 +131,9 @@ def build_library(params, spec: dict, progress=None, transitions: bool = True) -
     pairs = spec.get("transitions") or []
     if pairs == "neighbours":
         pairs = lib.neighbour_pairs()
-    for src, dst in pairs:
-        lib.transitions[(src, dst)] = design_transition(params, lib, src, dst, say)
+    say(f"transitions: designing {len(pairs)} in parallel")
+    designed = pmap(transition_task, [(params, lib, src, dst, TRANSITION_MAXITER)
+                                      for src, dst in pairs], desc="transitions")
+    for (src, dst), tr in zip(pairs, designed):
+        lib.transitions[(src, dst)] = tr
     return lib

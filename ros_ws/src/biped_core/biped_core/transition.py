@@ -70,6 +70,7 @@ class TransitionDesign:
     evaluations: int
     seconds: float
     torque_bound: float = float("inf")  # the torque envelope the design kept (inf: u_max only)
+    converged: tuple[bool, ...] = ()    # each phase ended on COBYQA's convergence test
 
     @property
     def peak_torque(self) -> float:
@@ -91,7 +92,8 @@ class TransitionDesign:
                 "peak_torque": self.peak_torque, "torque_bound": self.torque_bound,
                 "feasible": self.feasible, "why_infeasible": self.why_infeasible(),
                 "optimizer": self.optimizer, "evaluations": self.evaluations,
-                "seconds": self.seconds}
+                "converged": all(self.converged) if self.converged else None,
+                "phases_converged": list(self.converged), "seconds": self.seconds}
 
 
 # The optimizer meets (26) and the torque bound with 0.1 % to spare, so that they still hold
@@ -180,7 +182,7 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
 
     options = {"maxfev": maxiter, "initial_tr_radius": 0.05, "final_tr_radius": 1e-5}
     xi0 = np.zeros(NU)
-    phases = 1
+    phases, converged = 1, []
     if bounded:
         # Phase 1: least peak torque under (26) and the other physical constraints.
         others = NonlinearConstraint(lambda xi: evaluate(xi)[2], 0.0, np.inf)
@@ -188,10 +190,12 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
                         constraints=[others], options=options)
         xi0 = np.asarray(res1.x, dtype=float)
         phases = 2
+        converged.append(res1.status == 0)
     res = minimize(lambda xi: float(xi @ xi), xi0, method="COBYQA",
                    constraints=[NonlinearConstraint(lambda xi: evaluate(xi)[1], 0.0, np.inf)],
                    options=options)
     xi = np.asarray(res.x, dtype=float)
+    converged.append(res.status == 0)
     if bounded and not np.all(evaluate(xi)[1] > 0) and np.all(evaluate(xi0)[1] > 0):
         xi = xi0                    # phase 2 ended outside: keep the feasible phase-1 point
     seconds = time.perf_counter() - t_start
@@ -202,4 +206,5 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
         margins=final.step.margins(limits) if final.step.impacted else {},
         feasible=bool(np.all(m > 0)),
         optimizer=f"scipy.optimize.minimize(method='COBYQA'), {phases} phase(s)",
-        evaluations=count[0], seconds=seconds, torque_bound=float(torque_bound))
+        evaluations=count[0], seconds=seconds, torque_bound=float(torque_bound),
+        converged=tuple(converged))
