@@ -73,6 +73,9 @@ def ros_env(domain_id: int) -> dict:
     # Publish from the calling thread: one thread hand-off less per message, about 75 us
     # less per lockstep round trip on this machine.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    # Fast DDS's settings for the nodes (a reliable writer's heartbeat period: see the file).
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(
+        Path(get_package_share_directory("biped_bringup")) / "config" / "fastdds_profiles.xml"))
     return env
 
 
