@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from biped_core.dlqr import closed_loop_eigenvalues
-from biped_core.gait_design import CONSTRAINT_NAMES, GaitSpec, design_gait, evaluate_gait
+from biped_core.gait_design import GaitSpec, design_gait, evaluate_gait
 from biped_core.hybrid import Simulator
 from biped_core.model import NU
 from biped_core.poincare import jacobians, poincare_map
@@ -19,7 +19,7 @@ PHYSICAL = ("normal force", "friction cone", "swing foot above ground", "theta_d
 def physical_margins(sim, gait, params):
     spec = GaitSpec.from_params(params, gait.step_length, gait.step_duration)
     ev = evaluate_gait(sim, gait.x_star, spec)
-    return dict(zip(CONSTRAINT_NAMES, ev.ineq)), ev
+    return ev.margins, ev
 
 
 def test_design_of_a_016m_gait_from_the_paper_start(params, library, settings):
@@ -35,7 +35,7 @@ def test_design_of_a_016m_gait_from_the_paper_start(params, library, settings):
                                           settings().strict()) - res.x_star)
     assert res_now < 1e-9
     ev = evaluate_gait(sim, res.x_star, spec)
-    assert np.all(ev.ineq > 0), dict(zip(CONSTRAINT_NAMES, ev.ineq))
+    assert np.all(ev.ineq > 0), ev.margins
     assert abs(sim.model.swing_foot(res.x_star[:8])[0] - 0.16) < 1e-6
     assert res.cost <= paper_cost
 

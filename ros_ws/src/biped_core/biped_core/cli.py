@@ -110,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="library file to write (default: gait_library.yaml here; "
                                  "the shipped one only when named)")
     p.add_argument("--no-transitions", action="store_true", help="design no transitions")
+    p.add_argument("--tolerance-factor", type=float, default=1.0,
+                   help="scale every design evaluation's integration tolerance (0.1: ten "
+                        "times tighter; a check that the designs do not depend on the last "
+                        "digits)")
     p = _sub(lib, "add", C.library_add, "design several gaits from a spec file into a library")
     p.add_argument("spec", help="YAML: gaits: [{name, step_length, speed?, starts?}, ...]")
     _design(p)

@@ -123,8 +123,11 @@ def library_build(args) -> None:
     params = load_params(args.params)
     spec = read_yaml(args.spec or LIBRARY_SPEC_FILE, "library spec")
     out = output_path(args.out, None)
+    if not 1e-3 <= args.tolerance_factor <= 1e3:
+        raise BipedError(f"--tolerance-factor must lie in [0.001, 1000], got "
+                         f"{args.tolerance_factor}")
     lib = build_library(params, spec, progress=progress(args),
-                        transitions=not args.no_transitions)
+                        transitions=not args.no_transitions, tol_factor=args.tolerance_factor)
     save_library(lib, out)
     emit({"library": str(out), "gaits": lib.names(),
           "transitions": [f"{a}->{b}" for a, b in lib.transitions]}, args.json,

@@ -30,6 +30,7 @@ BOX = np.array([0.03] * 8 + [0.3] * 8)
 # The optimizer keeps this much inside each inequality, so that the final Newton polish
 # (which moves x^- by ~1e-8) cannot push an active constraint across its bound.
 SLACK = 1e-4
+FTOL = 1e-7                 # SLSQP's convergence test on the cost (scaled to about one)
 
 
 @dataclass(frozen=True)
@@ -50,13 +51,15 @@ class GaitSpec:
 
     @classmethod
     def from_params(cls, params, step_length: float, step_time: float,
-                    speed: float | None = None, torque_bound: float | None = None) -> "GaitSpec":
+                    speed: float | None = None, torque_bound: float | None = None,
+                    tol: float = DESIGN_TOL) -> "GaitSpec":
         """``step_time``: a nominal step duration (of the gait designed from), which sets
-        the time limit of a candidate step."""
+        the time limit of a candidate step; ``tol``: the integration tolerance of a
+        candidate's step."""
         lim = C.PhysicalLimits.from_params(params)
         if torque_bound is not None:
             lim = replace(lim, torque=min(lim.torque, torque_bound))
-        st = StepSettings.from_params(params, step_time, rtol=DESIGN_TOL, atol=DESIGN_TOL,
+        st = StepSettings.from_params(params, step_time, rtol=tol, atol=tol,
                                       record_dt=DESIGN_RECORD_DT, cost=True,
                                       max_steps=DESIGN_MAX_SOLVER_STEPS)
         return cls(step_length, speed, lim, params.design, step_time, st)
@@ -70,14 +73,26 @@ class GaitSpec:
 CONSTRAINT_NAMES = ("normal force", "friction cone", "swing foot above ground",
                     "swing-foot clearance", "theta_dot", "lift-off", "torque bound",
                     "near the neighbour")
+N_NEAR = 6                  # the near-the-neighbour box: each of three values, both sides
 
 
 @dataclass(frozen=True)
 class GaitEvaluation:
     cost: float                 # J = (1/L) int ||u||^2 dt  [N^2 m s]
     eq: np.ndarray              # periodicity (3), on S (1), step length (1), [speed (1)]
-    ineq: np.ndarray            # >= 0 when met, in the order of CONSTRAINT_NAMES
+    ineq: np.ndarray            # >= 0 when met: CONSTRAINT_NAMES but the last, then N_NEAR
     impacted: bool
+
+    @property
+    def margins(self) -> dict[str, float]:
+        """Each constraint's margin by name (the box: its tightest side)."""
+        return margins_by_name(self.ineq)
+
+
+def margins_by_name(ineq: np.ndarray) -> dict[str, float]:
+    n = len(CONSTRAINT_NAMES) - 1
+    return {**dict(zip(CONSTRAINT_NAMES[:n], map(float, ineq[:n]))),
+            CONSTRAINT_NAMES[n]: float(np.min(ineq[n:]))}
 
 
 def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec) -> GaitEvaluation:
@@ -97,9 +112,16 @@ def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec) -> GaitEvaluati
         chk = None
     n_eq = 6 if spec.speed is not None else 5
     if chk is None:
-        return GaitEvaluation(1e6, np.full(n_eq, 1.0), -np.ones(len(CONSTRAINT_NAMES)), False)
-    near = 1.0 if spec.near is None else 1.0 - float(np.max(
-        np.abs(zero_dynamics_values(z) - np.asarray(spec.near)) / np.asarray(spec.near_tol)))
+        return GaitEvaluation(1e6, np.full(n_eq, 1.0),
+                              -np.ones(len(CONSTRAINT_NAMES) - 1 + N_NEAR), False)
+    # The box as six smooth inequalities, one per side of each value: their max (one
+    # inequality, as before) has a kink where two sides are tight at once, and SLSQP then
+    # wandered there at its iteration limit instead of converging.
+    if spec.near is None:
+        near = np.ones(N_NEAR)
+    else:
+        d = (zero_dynamics_values(z) - np.asarray(spec.near)) / np.asarray(spec.near_tol)
+        near = np.concatenate([1.0 - d, 1.0 + d])
     rec = chk.step
     xm = rec.x_minus
     eq = [xm[1] - z[1], theta_dot(xm[NQ:]) - theta_dot(z[NQ:]), xm[NQ + 1] - z[NQ + 1],
@@ -115,7 +137,7 @@ def evaluate_gait(sim: Simulator, z: np.ndarray, spec: GaitSpec) -> GaitEvaluati
         m[C.THETA_DOT].slack(d.min_theta_dot),
         m[C.LIFTOFF].slack(d.min_liftoff_velocity),
         m[C.TORQUE].slack(),
-        near,
+        *near,
     ])
     return GaitEvaluation(rec.torque_integral / spec.step_length, np.asarray(eq), ineq, True)
 
@@ -216,7 +238,7 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
                                          "jac": lambda z: jacobian(z)[2]}],
                            bounds=list(zip(np.asarray(z_start) - box_scale * BOX,
                                            np.asarray(z_start) + box_scale * BOX)),
-                           options={"maxiter": maxiter, "ftol": 1e-7}, callback=report)
+                           options={"maxiter": maxiter, "ftol": FTOL}, callback=report)
             try:
                 fp = periodic_gait(params, np.asarray(res.x, float), spec.settings,
                                    extra=step_length_residual)
@@ -228,7 +250,7 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
             say(f"start {i + 1}, attempt {attempt + 1}: J = {c:.4f}, residual "
                 f"{fp.residual:.1e}, {'feasible' if feasible else 'INFEASIBLE'} "
                 f"({res.message})")
-            cand = DesignResult(fp.x, c, fp.residual, dict(zip(CONSTRAINT_NAMES, g)),
+            cand = DesignResult(fp.x, c, fp.residual, margins_by_name(g),
                                 e, i, res.nit, count[0], 0.0, feasible, str(res.message),
                                 converged=res.status == 0)
             if best is None or (cand.feasible, -cand.cost) > (best.feasible, -best.cost):

@@ -9,6 +9,7 @@ import numpy as np
 from .dlqr import closed_loop_eigenvalues, dlqr_gains
 from .errors import BipedError, ComputationError
 from .gait import nominal_step
+from .gait_design import DESIGN_TOL as GAIT_DESIGN_TOL
 from .gait_design import GaitSpec, design_gait
 from .hybrid import Simulator
 from .library import Gait, GaitLibrary, TransitionParams, eigen_pairs
@@ -17,6 +18,7 @@ from .parallel import pmap
 from .params import number_field
 from .poincare import Linearization, closed_loop_fixed_point, jacobians, periodic_gait
 from .settings import StepSettings
+from .transition import DESIGN_TOL as XI_DESIGN_TOL
 from .transition import design_xi
 
 
@@ -72,16 +74,19 @@ TRANSITION_MAXITER = 300      # COBYQA's evaluations per phase of a transition's
 
 
 def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
-                      maxiter: int = TRANSITION_MAXITER) -> TransitionParams:
+                      maxiter: int = TRANSITION_MAXITER,
+                      tol_factor: float = 1.0) -> TransitionParams:
     """xi for src -> dst: within the torque envelope, or else within u_max only. The
-    result is kept with its verdict (``info["feasible"]`` and the reasons if not)."""
+    result is kept with its verdict (``info["feasible"]`` and the reasons if not).
+    ``tol_factor`` scales the integration tolerance of the design's evaluations."""
     say(f"transition {src} -> {dst}: optimizing xi")
-    res = design_xi(params, lib.gait(src), lib.gait(dst), maxiter=maxiter)
+    rtol = XI_DESIGN_TOL * tol_factor
+    res = design_xi(params, lib.gait(src), lib.gait(dst), maxiter=maxiter, rtol=rtol)
     if not res.feasible:
         say(f"transition {src} -> {dst}: infeasible within the torque envelope; "
             f"designing without the torque bound")
         res = design_xi(params, lib.gait(src), lib.gait(dst), torque_bound=np.inf,
-                        maxiter=maxiter)
+                        maxiter=maxiter, rtol=rtol)
     if not res.feasible:
         say(f"transition {src} -> {dst}: no feasible xi: {'; '.join(res.why_infeasible())}")
     return TransitionParams(src, dst, res.xi, res.summary())
@@ -90,17 +95,22 @@ def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
 def transition_task(task) -> TransitionParams:
     """One transition's design, as a task of a parallel map: (params, lib, src, dst,
     maxiter). The transitions of a library are independent of each other."""
-    params, lib, src, dst, maxiter = task
-    return design_transition(params, lib, src, dst, lambda m: None, maxiter=maxiter)
+    params, lib, src, dst, maxiter, *tol_factor = task
+    return design_transition(params, lib, src, dst, lambda m: None, maxiter=maxiter,
+                             tol_factor=tol_factor[0] if tol_factor else 1.0)
 
 
-def build_library(params, spec: dict, progress=None, transitions: bool = True) -> GaitLibrary:
+def build_library(params, spec: dict, progress=None, transitions: bool = True,
+                  tol_factor: float = 1.0) -> GaitLibrary:
     """Build the gait library from a spec: published gaits (fixed point by Newton from the
     printed x^-), designed gaits (``design_gait`` from a named start, in the listed order,
     so each can start from the one before), and the transition parameters xi for the
     listed ordered pairs, or for every pair of gaits adjacent in step length
     (``transitions: neighbours``). A transition with no feasible xi is kept, marked
-    infeasible, and never walked (the planner routes around it)."""
+    infeasible, and never walked (the planner routes around it). ``tol_factor`` scales
+    the integration tolerances of every design evaluation (0.1: ten times tighter), which
+    moves the last digits of every number the designs see: a check that the library does
+    not depend on them."""
     say = progress or (lambda msg: None)
     gaits: dict[str, Gait] = {}
     for name, pub in (spec.get("published") or {}).items():
@@ -119,7 +129,7 @@ def build_library(params, spec: dict, progress=None, transitions: bool = True) -
                              f"is built yet")
         say(f"gait {name}: designing L = {length} m from {entry.get('starts')}")
         gspec = GaitSpec.from_params(params, length, start_gaits[0].step_duration,
-                                     entry.get("speed"))
+                                     entry.get("speed"), tol=GAIT_DESIGN_TOL * tol_factor)
         if spec.get("zero_dynamics_within"):
             gspec = gspec.near_gait(start_gaits[0].x_star, spec["zero_dynamics_within"])
         gaits[name] = design_library_gait(
@@ -132,7 +142,7 @@ def build_library(params, spec: dict, progress=None, transitions: bool = True) -
     if pairs == "neighbours":
         pairs = lib.neighbour_pairs()
     say(f"transitions: designing {len(pairs)} in parallel")
-    designed = pmap(transition_task, [(params, lib, src, dst, TRANSITION_MAXITER)
+    designed = pmap(transition_task, [(params, lib, src, dst, TRANSITION_MAXITER, tol_factor)
                                       for src, dst in pairs], desc="transitions")
     for (src, dst), tr in zip(pairs, designed):
         lib.transitions[(src, dst)] = tr
