@@ -211,6 +211,18 @@ def bench_model_error(params, lib: GaitLibrary) -> dict:
                                            for c in cells)}
 
 
+def bench_library_build(params, lib: GaitLibrary) -> dict:
+    """library_build_small_s: the three-gait library (``library_build.small_spec`` of the
+    shipped spec) built from scratch, with its two transitions."""
+    from .library_build import build_library, small_spec
+    from .paths import LIBRARY_SPEC_FILE, read_yaml
+    t0 = time.perf_counter()
+    built = build_library(params, small_spec(read_yaml(LIBRARY_SPEC_FILE, "library spec")))
+    return {"library_build_small_s": time.perf_counter() - t0,
+            "library_build_small_transitions_feasible": sum(
+                t.feasible for t in built.transitions.values())}
+
+
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine()}
@@ -221,7 +233,7 @@ BENCHES: dict[str, Callable] = {
     "simulate": bench_simulate, "transition": bench_transition,
     "gait_design": bench_gait_design, "tradeoff": bench_tradeoff,
     "robustness": bench_robustness, "gait_add": bench_gait_add, "mujoco": bench_mujoco,
-    "model_error": bench_model_error,
+    "model_error": bench_model_error, "library_build": bench_library_build,
 }
 GROUPS = tuple(BENCHES)
 

@@ -147,3 +147,19 @@ def build_library(params, spec: dict, progress=None, transitions: bool = True,
     for (src, dst), tr in zip(pairs, designed):
         lib.transitions[(src, dst)] = tr
     return lib
+
+
+SMALL_SPEC_GAITS = ("gait1", "L17", "L18")
+
+
+def small_spec(spec: dict) -> dict:
+    """Three gaits of ``spec`` (the shipped one's: gait 1 and the two designed after it,
+    L17 and L18) with the transitions gait1 -> L17 and L17 -> L18: a build of about a
+    minute, for the rebuild test and ``make bench``'s ``library_build_small_s``."""
+    published, designed = spec.get("published") or {}, spec.get("designed") or []
+    first, *rest = SMALL_SPEC_GAITS
+    return {**{k: v for k, v in spec.items() if k not in ("published", "designed",
+                                                           "transitions")},
+            "published": {first: published[first]},
+            "designed": [e for e in designed if e["name"] in rest],
+            "transitions": [[a, b] for a, b in zip(SMALL_SPEC_GAITS, SMALL_SPEC_GAITS[1:])]}

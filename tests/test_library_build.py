@@ -1,0 +1,27 @@
+"""A gait library that anyone can rebuild: a build with its last digits moved (every design
+evaluation integrated ten times tighter) designs the same gaits and transitions."""
+import numpy as np
+
+from biped_core.library_build import SMALL_SPEC_GAITS, build_library, small_spec
+
+
+def test_a_small_library_rebuilt_ten_times_tighter_is_the_same(params, spec):
+    small = small_spec(spec)
+    a = build_library(params, small)
+    b = build_library(params, small, tol_factor=0.1)
+    assert a.names() == b.names() and set(a.names()) == set(SMALL_SPEC_GAITS)
+    for name in a.names():
+        ga, gb = a.gait(name), b.gait(name)
+        assert np.max(np.abs(ga.x_star - gb.x_star)) < 1e-6, name
+        assert ga.residual < 1e-9 and gb.residual < 1e-9
+        if ga.source == "designed":
+            # Each design ended on SLSQP's convergence test, not a limit, and says so.
+            assert ga.design["converged"] and gb.design["converged"], name
+            assert abs(ga.design["cost"] - gb.design["cost"]) <= 1e-3 * ga.design["cost"]
+    assert a.transitions.keys() == b.transitions.keys() and len(a.transitions) == 2
+    for key, ta in a.transitions.items():
+        tb = b.transitions[key]
+        assert ta.feasible == tb.feasible, key
+        # within the torque envelope in both builds, or without the bound in both
+        assert np.isfinite(ta.info["torque_bound"]) == np.isfinite(tb.info["torque_bound"]), key
+        assert isinstance(ta.info["converged"], bool)
