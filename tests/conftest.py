@@ -35,9 +35,12 @@ def machine_share(request, tmp_path_factory):
     holds the session's machine lock exclusively, every other test holds it shared, so the
     other pytest worker waits between its tests. (Two ROS systems side by side on two cores
     starve a free-running loop for tens of milliseconds: its walk then falls, as a robot's
-    would, and the test would measure the neighbour, not the mode.)"""
+    would, and the test would measure the neighbour, not the mode.) A test marked
+    whole_machine (it keeps both cores busy for a minute) takes the machine alone too: the
+    niced recorder of a ROS test beside it got too little CPU to serve its live view."""
     import fcntl
-    alone = request.node.get_closest_marker("wall_clock") is not None
+    alone = any(request.node.get_closest_marker(m) is not None
+                for m in ("wall_clock", "whole_machine"))
     with open(_shared_dir(tmp_path_factory) / "machine.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
         yield

@@ -1,10 +1,12 @@
 """A gait library that anyone can rebuild: a build with its last digits moved (every design
 evaluation integrated ten times tighter) designs the same gaits and transitions."""
 import numpy as np
+import pytest
 
 from biped_core.library_build import SMALL_SPEC_GAITS, build_library, small_spec
 
 
+@pytest.mark.whole_machine
 def test_a_small_library_rebuilt_ten_times_tighter_is_the_same(params, spec):
     small = small_spec(spec)
     a = build_library(params, small)

@@ -27,15 +27,16 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from contextvars import ContextVar
 from functools import lru_cache
 from typing import Any, Callable, Iterable
 
 from .errors import InputError
-from .processes import die_with_parent
+from .processes import STOP_SIGNALS, die_with_parent
 
 MIN_PARALLEL = 4            # fewer tasks than this run in this process
 DASK_RETRIES = 3            # resubmissions of a task whose worker died
@@ -57,8 +58,9 @@ def set_quiet(quiet: bool) -> None:
 
 
 class Progress:
-    """done/total, rate and ETA on stderr: tqdm on a terminal; otherwise a line when the
-    sweep starts (so that a log shows at once what is running) and one per ~10 %."""
+    """done/total, rate and ETA on stderr: tqdm on a terminal; otherwise a line once the
+    sweep's tasks are handed out (``started``: a log shows at once what is running) and one
+    per ~10 %."""
 
     def __init__(self, total: int, desc: str | None):
         self.total, self.desc, self.done = total, desc, 0
@@ -76,8 +78,10 @@ class Progress:
             # A terminal that reports no size (a bare pseudo-terminal) still gets a bar.
             self.bar = tqdm(total=total, desc=desc, unit="task", file=sys.stderr, leave=False,
                             ncols=cols if cols > 0 else 80, nrows=rows if rows > 0 else 24)
-        else:
-            print(f"{desc}: 0/{total} tasks", file=sys.stderr, flush=True)
+
+    def started(self) -> None:
+        if self.bar is None and self.desc is not None:
+            print(f"{self.desc}: 0/{self.total} tasks", file=sys.stderr, flush=True)
 
     def update(self) -> None:
         self.done += 1
@@ -97,10 +101,37 @@ class Progress:
             self.bar.close()
 
 
-def _collect(futures: list, progress: Progress) -> list:
+@contextmanager
+def _stops_deferred():
+    """Within the block, a stop signal whose handler raises (KeyboardInterrupt) only sets a
+    flag; the block checks it at safe points (the callable it gets) and raises there. A
+    KeyboardInterrupt raised inside concurrent.futures' own locking can leave a future's
+    lock held, and the executor's shutdown then waits forever for its manager thread, which
+    waits for that lock (measured: Ctrl-C just after a sweep handed out its tasks hung the
+    command in 2 of 3 tries). Ignored and default (fatal) signals are left as they are."""
+    got: list[int] = []
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            if callable(signal.getsignal(sig)):
+                previous[sig] = signal.signal(sig, lambda signum, _frame: got.append(signum))
     try:
-        for _ in as_completed(futures):
-            progress.update()
+        yield lambda: bool(got)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _collect(futures: list, progress: Progress, stopped) -> list:
+    progress.started()
+    try:
+        pending = set(futures)
+        while pending:
+            if stopped():
+                raise KeyboardInterrupt
+            done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+            for _ in done:
+                progress.update()
         return [f.result() for f in futures]
     except BaseException:
         for f in futures:
@@ -119,23 +150,26 @@ def pmap(fn: Callable[[Any], Any], tasks: Iterable, desc: str | None = None,
     try:
         executor = _executor.get()
         if executor is not None:
-            return _collect([executor.submit(fn, t) for t in tasks], progress)
+            with _stops_deferred() as stopped:
+                return _collect([executor.submit(fn, t) for t in tasks], progress, stopped)
         workers = workers or os.cpu_count() or 1
         if workers <= 1 or len(tasks) < MIN_PARALLEL:
             out = []
+            progress.started()
             for t in tasks:
                 out.append(fn(t))
                 progress.update()
             return out
-        pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=mp.get_context("fork"),
-                                   initializer=_pool_worker)
-        try:
-            return _collect([pool.submit(fn, t) for t in tasks], progress)
-        except BaseException:
-            _end_workers(pool)
-            raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+        with _stops_deferred() as stopped:
+            pool = ProcessPoolExecutor(min(workers, len(tasks)),
+                                       mp_context=mp.get_context("fork"), initializer=_pool_worker)
+            try:
+                return _collect([pool.submit(fn, t) for t in tasks], progress, stopped)
+            except BaseException:
+                _end_workers(pool)
+                raise
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         progress.close()
 
