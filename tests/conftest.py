@@ -36,8 +36,9 @@ def machine_share(request, tmp_path_factory):
     other pytest worker waits between its tests. (Two ROS systems side by side on two cores
     starve a free-running loop for tens of milliseconds: its walk then falls, as a robot's
     would, and the test would measure the neighbour, not the mode.) A test marked
-    whole_machine (it keeps both cores busy for a minute) takes the machine alone too: the
-    niced recorder of a ROS test beside it got too little CPU to serve its live view."""
+    whole_machine (it keeps both cores busy for a minute) takes the machine alone too: a ROS
+    test beside it once missed its live view's 60 s deadline, probably because its niced
+    recorder got too little CPU."""
     import fcntl
     alone = any(request.node.get_closest_marker(m) is not None
                 for m in ("wall_clock", "whole_machine"))
