@@ -33,8 +33,19 @@ class _StoppedWhileStarting(BaseException):
     """Raised by a stop signal while the program's module is imported."""
 
 
-def _stop(_signum, _frame) -> None:
+_stops_seen: list[int] = []
+
+
+def _stop(signum, _frame) -> None:
+    _stops_seen.append(signum)
     raise _StoppedWhileStarting
+
+
+def _unraisable(info) -> None:
+    """A stop raised where Python cannot propagate it (a callback of importlib's module
+    locks: "Exception ignored in ...") is not printed: ``run`` sees it in ``_stops_seen``."""
+    if not isinstance(info.exc_value, _StoppedWhileStarting):
+        sys.__unraisablehook__(info)
 
 
 def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
@@ -45,6 +56,7 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     or with ``interrupt`` every stop signal raises KeyboardInterrupt."""
     previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS}
     module, _, function = target.partition(":")
+    sys.unraisablehook = _unraisable
     try:
         try:
             main = getattr(importlib.import_module(module), function)
@@ -52,6 +64,8 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
             if _stopped(exc):
                 raise _StoppedWhileStarting from None
             raise
+        if _stops_seen:                 # raised inside a callback, where it was swallowed
+            raise _StoppedWhileStarting
         for sig, handler in previous.items():
             signal.signal(sig, signal.default_int_handler if interrupt else handler)
     except _StoppedWhileStarting:
@@ -60,6 +74,8 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
         if stopped_line:
             say(stopped_line)
         sys.exit(stopped_status)
+    finally:
+        sys.unraisablehook = sys.__unraisablehook__
     return main()
 
 
