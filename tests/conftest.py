@@ -35,13 +35,9 @@ def machine_share(request, tmp_path_factory):
     holds the session's machine lock exclusively, every other test holds it shared, so the
     other pytest worker waits between its tests. (Two ROS systems side by side on two cores
     starve a free-running loop for tens of milliseconds: its walk then falls, as a robot's
-    would, and the test would measure the neighbour, not the mode.) A test marked
-    whole_machine (it keeps both cores busy for a minute) takes the machine alone too: a ROS
-    test beside it once missed its live view's 60 s deadline, probably because its niced
-    recorder got too little CPU."""
+    would, and the test would measure the neighbour, not the mode.)"""
     import fcntl
-    alone = any(request.node.get_closest_marker(m) is not None
-                for m in ("wall_clock", "whole_machine"))
+    alone = request.node.get_closest_marker("wall_clock") is not None
     with open(_shared_dir(tmp_path_factory) / "machine.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
         yield

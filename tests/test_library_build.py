@@ -1,16 +1,27 @@
 """A gait library that anyone can rebuild: a build with its last digits moved (every design
 evaluation integrated ten times tighter) designs the same gaits and transitions."""
+import subprocess
+
 import numpy as np
-import pytest
+import yaml
 
-from biped_core.library_build import SMALL_SPEC_GAITS, build_library, small_spec
+from biped_core.library import load_library
+from biped_core.library_build import SMALL_SPEC_GAITS, small_spec
 
 
-@pytest.mark.whole_machine
-def test_a_small_library_rebuilt_ten_times_tighter_is_the_same(params, spec):
-    small = small_spec(spec)
-    a = build_library(params, small)
-    b = build_library(params, small, tol_factor=0.1)
+def test_a_small_library_rebuilt_ten_times_tighter_is_the_same(spec, tmp_path):
+    """Both builds run at once as `biped library build` at the lowest priority: they use the
+    cores the other tests leave idle and take none from the 1 kHz loops beside them."""
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(small_spec(spec)))
+    procs = [subprocess.Popen(["nice", "-n", "19", "biped", "library", "build", "--quiet",
+                               "--spec", str(tmp_path / "small.yaml"), "--out",
+                               str(tmp_path / f"{name}.yaml"), "--tolerance-factor", factor],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for name, factor in (("a", "1"), ("b", "0.1"))]
+    for p in procs:
+        out, err = p.communicate(timeout=900)
+        assert p.returncode == 0, err
+    a, b = load_library(tmp_path / "a.yaml"), load_library(tmp_path / "b.yaml")
     assert a.names() == b.names() and set(a.names()) == set(SMALL_SPEC_GAITS)
     for name in a.names():
         ga, gb = a.gait(name), b.gait(name)

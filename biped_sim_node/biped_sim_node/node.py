@@ -288,9 +288,7 @@ class SimNode(Node):
 
     def on_graph_check(self) -> None:
         """A second publisher of the lockstep topics: another system (or a replay) on this
-        domain. (Counted in the ROS graph, not by reading this node's own impacts for other
-        runs' ids: a reader of its own transient-local impacts would never acknowledge them,
-        and ``close`` could not know that the recorder has the last one.)"""
+        domain, counted in the ROS graph."""
         for topic in (T.STATE, T.TORQUE) if self.running else ():
             n = self.count_publishers(topic.name)
             if n > 1:
