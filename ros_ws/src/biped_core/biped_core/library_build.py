@@ -94,10 +94,10 @@ def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
 
 def transition_task(task) -> TransitionParams:
     """One transition's design, as a task of a parallel map: (params, lib, src, dst,
-    maxiter). The transitions of a library are independent of each other."""
-    params, lib, src, dst, maxiter, *tol_factor = task
+    maxiter, tol_factor). The transitions of a library are independent of each other."""
+    params, lib, src, dst, maxiter, tol_factor = task
     return design_transition(params, lib, src, dst, lambda m: None, maxiter=maxiter,
-                             tol_factor=tol_factor[0] if tol_factor else 1.0)
+                             tol_factor=tol_factor)
 
 
 def build_library(params, spec: dict, progress=None, transitions: bool = True,
