@@ -294,11 +294,28 @@ def main():
 """
 
 
+FAKE_CLASS = """
+import os, signal, time
+class Descriptor:
+    def __set_name__(self, owner, name):    # Python wraps what this raises in RuntimeError
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+class Result:                               # as platform.uname_result (numpy imports it)
+    processor = Descriptor()
+def main():
+    print("ran")
+"""
+
+
+@pytest.mark.parametrize("module", [FAKE_EXTENSION, FAKE_CLASS], ids=["extension", "class"])
 @pytest.mark.parametrize("status,line", [(0, ""), (130, "fake: interrupted")])
-def test_a_stop_that_an_extension_turns_into_an_import_error_is_a_stop(tmp_path, status, line):
+def test_a_stop_that_an_import_wraps_in_another_error_is_a_stop(tmp_path, module, status,
+                                                                 line):
     """Not 'cannot import None: the workspace is not sourced' (exit 1), as a recorder
-    stopped while rclpy initialized once said: the program ends as stopped."""
-    (tmp_path / "fake_ext.py").write_text(FAKE_EXTENSION)
+    stopped while rclpy initialized once said, nor a traceback of a RuntimeError, as a
+    controller stopped while numpy created a class once printed: the program ends as
+    stopped."""
+    (tmp_path / "fake_ext.py").write_text(module)
     code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
             f"from biped_core.processes import run; "
             f"run('fake_ext:main', {status}, {line or None!r})")

@@ -60,7 +60,7 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     try:
         try:
             main = getattr(importlib.import_module(module), function)
-        except ImportError as exc:
+        except Exception as exc:
             if _stopped(exc):
                 raise _StoppedWhileStarting from None
             raise
@@ -80,8 +80,11 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
 
 
 def _stopped(exc: BaseException) -> bool:
-    """Whether ``exc`` is, or was caused by, a stop during the import: pybind11 turns an
-    exception raised while an extension module initializes (rclpy's) into ImportError."""
+    """Whether ``exc`` is, or was caused by, a stop during the import. Python and its
+    libraries wrap what they meet: pybind11 turns an exception raised while an extension
+    module initializes (rclpy's) into ImportError, and class creation turns one raised in a
+    descriptor's ``__set_name__`` (``platform.uname_result``'s cached_property, while numpy
+    imports) into RuntimeError."""
     seen = set()
     while exc is not None and id(exc) not in seen:
         if isinstance(exc, _StoppedWhileStarting):
