@@ -223,6 +223,35 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline_and_says_where(tmp
     assert "Traceback" not in line
 
 
+NESTED_SIGNALS = """
+import signal, sys
+from biped_bringup import nodeutil
+nodeutil.install_stop_handlers()
+nested = []
+def a_signal_at_every_line(frame, event, arg):
+    # what a second signal does when it arrives between two bytecodes of the first handler
+    if event == "line" and not nested:
+        nested.append(frame.f_code.co_name)
+        nodeutil._request_stop(signal.SIGTERM, None)
+        nested.pop()
+    return a_signal_at_every_line
+sys.settrace(a_signal_at_every_line)
+nodeutil._request_stop(signal.SIGTERM, None)
+sys.settrace(None)
+print("stopped" if nodeutil.stop_requested() else "not stopped")
+"""
+
+
+def test_a_stop_signal_that_interrupts_another_ones_handler_changes_nothing():
+    """A launcher that dies sends its nodes several signals at once (the kernel's SIGTERM,
+    a hang-up), and Python runs a handler between two bytecodes of the one before: the
+    handler must take no lock the first may hold (a recorder once hung that way, four
+    handlers deep in threading.Event.set, until its deadline ended it 20 s later)."""
+    proc = subprocess.run([rosutil.PY, "-c", NESTED_SIGNALS], capture_output=True, text=True,
+                          timeout=10)
+    assert proc.returncode == 0 and proc.stdout.strip() == "stopped", proc.stderr
+
+
 def _controller_executable() -> str:
     from ament_index_python.packages import get_package_prefix
     return str(Path(get_package_prefix("controller_node")) / "lib" / "controller_node" /

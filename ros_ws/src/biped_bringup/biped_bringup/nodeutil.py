@@ -20,7 +20,6 @@ import os
 import secrets
 import signal
 import sys
-import threading
 import time
 from types import SimpleNamespace
 from typing import Callable
@@ -42,7 +41,7 @@ STOP_DEADLINE = 20      # [s] a node still alive this long after a stop request 
 
 STACK_FILE_ENV = "BIPED_STACK_FILE"     # where a stuck stop's stacks go (not the log)
 
-_STOP = threading.Event()
+_stopping = False        # a stop was requested (set from a signal handler only: no lock)
 _deadline: int | None = None
 _stack_file = None
 _on_stop: list[Callable[[], None]] = []      # what a stop wakes (a wait set's guard condition)
@@ -83,9 +82,16 @@ def _discard_stacks() -> None:
 
 
 def _request_stop(_signum, _frame) -> None:
-    if not _STOP.is_set():
-        _arm_deadline()
-    _STOP.set()
+    """A signal handler that takes no lock: when the launcher dies, its children get several
+    stop signals at once, and a handler that interrupts another one (Python runs it between
+    two bytecodes of the first) would wait forever for a lock the first holds (measured: a
+    recorder stuck in threading.Event.set, four handlers deep, until its deadline ended it).
+    The first signal acts; the others change nothing."""
+    global _stopping
+    if _stopping:
+        return
+    _stopping = True
+    _arm_deadline()
     for wake in _on_stop:
         wake()
 
@@ -94,20 +100,20 @@ def install_stop_handlers(deadline: int | None = None) -> None:
     """SIGINT, SIGTERM and SIGHUP all request a stop (``stop_requested``): one clean way.
     With a ``deadline`` [s], the process ends that long after the request at the latest
     (killed by SIGALRM), whatever its shutdown is stuck in."""
-    global _deadline
+    global _deadline, _stopping
     _deadline = deadline
-    _STOP.clear()
+    _stopping = False
     for sig in STOP_SIGNALS:
         signal.signal(sig, _request_stop)
 
 
 def stop_requested() -> bool:
-    return _STOP.is_set()
+    return _stopping
 
 
 def check_stop() -> None:
     """Raise KeyboardInterrupt here, at a safe point, if a stop signal came."""
-    if _STOP.is_set():
+    if _stopping:
         raise KeyboardInterrupt
 
 
@@ -232,7 +238,7 @@ class WaitLoop:
         _on_stop.append(guard.trigger)
         next_cold = 0.0
         try:
-            while self.context.ok() and not _STOP.is_set() and not self.finished:
+            while self.context.ok() and not _stopping and not self.finished:
                 now = time.monotonic()
                 wake = next_cold if self.deadline is None else min(next_cold, self.deadline())
                 ws.clear_entities()
@@ -267,7 +273,7 @@ def spin(node) -> None:
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     try:
-        while node.context.ok() and not _STOP.is_set():
+        while node.context.ok() and not _stopping:
             ex.spin_once(timeout_sec=HEARTBEAT)
     finally:
         ex.shutdown(timeout_sec=0.1)
@@ -324,7 +330,7 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
     finally:
         for sig in STOP_SIGNALS:        # a second signal during close() is not an error
             signal.signal(sig, signal.SIG_IGN)
-        if not _STOP.is_set():          # an error ends the node: bound its shutdown too
+        if not _stopping:               # an error ends the node: bound its shutdown too
             _arm_deadline()
         if profiler is not None:
             profiler.disable()
