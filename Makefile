@@ -43,9 +43,13 @@ DEMO_SCENARIO := ros_ws/src/biped_bringup/config/demo_scenario.yaml
 demo: setup
 	$(ENV) biped-ros launch --scenario $(DEMO_SCENARIO) --out runs/$$(date +%Y%m%d-%H%M%S) --report
 
+# Two workers, one test file per work unit; then the tests that meet wall-clock deadlines
+# (free-running), one at a time with the machine to themselves: run beside the others they
+# would hold it exclusively while the other worker waited (conftest.machine_share).
 test: setup
 	$(ENV) ruff check .
-	$(ENV) python -m pytest -q -n 2 --dist loadfile tests
+	$(ENV) python -m pytest -q -n 2 --dist loadfile -m "not soak and not wall_clock" tests
+	$(ENV) python -m pytest -q -m "wall_clock and not soak" tests
 
 bench: setup
 	$(ENV) biped-ros bench

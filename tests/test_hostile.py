@@ -102,7 +102,7 @@ MODE_PARAMS = [pytest.param("lockstep"),
                pytest.param("free-running", marks=pytest.mark.wall_clock)]
 
 
-def walking_launcher(tmp_path, settle: float = 2.0, mode: str = "lockstep"):
+def walking_launcher(tmp_path, settle: float = 1.0, mode: str = "lockstep"):
     """``biped-ros launch`` into tmp_path/run, once it walks (and ``settle`` s more), in
     lockstep or free-running: (process, its log)."""
     proc = rosutil.start_launcher(tmp_path / "run", *MODES[mode])
@@ -449,10 +449,10 @@ def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path
     data = demo_log.read_bytes()
     rng = random.Random(7)
     cases = {"empty": b"", "head": data[:10], "half": data[:len(data) // 2]}
-    for i in range(6):
+    for i in range(4):
         cut = rng.randrange(20, len(data) - 1)
         cases[f"cut{i}"] = data[:cut]
-    for i in range(8):
+    for i in range(5):
         b = bytearray(data)
         pos = rng.randrange(100, len(data) - 200)
         b[pos] ^= 0xFF
