@@ -170,3 +170,20 @@ def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", proc.stdout).group(1))
     assert not (LOCK_DIR / f"domain-{domain}.lock").exists()
+
+
+def test_a_file_error_during_the_work_is_1_with_the_files_name(capsys):
+    """A run folder deleted under a launch: its run.json cannot be written at the end (once
+    'internal error: FileNotFoundError ...'); a file error without a name stays internal."""
+    from biped_core.commands import exit_status
+
+    def lost():
+        raise FileNotFoundError(2, "No such file or directory", "/tmp/gone/run.json")
+    assert exit_status("biped-ros", lost) == 1
+    err = capsys.readouterr().err
+    assert err == "biped-ros: failed: /tmp/gone/run.json: No such file or directory\n"
+
+    def unnamed():
+        raise OSError("no name")
+    assert exit_status("biped", unnamed) == 1
+    assert capsys.readouterr().err.startswith("biped: internal error: OSError: no name")

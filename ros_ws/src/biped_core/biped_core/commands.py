@@ -279,8 +279,8 @@ def exit_status(prog: str, work) -> int:
     """Run ``work()`` (returning a status, or None for 0) and turn how it ends into the exit
     status of ``prog`` with at most one line on stderr: bad input 2, a goal not reached 1,
     interrupted (Ctrl-C, SIGTERM, SIGHUP) 130, a closed pipe quiet, an internal error 1
-    (``BIPED_DEBUG=1`` re-raises it for its traceback)."""
-    import os
+    (``BIPED_DEBUG=1`` re-raises it for its traceback), a file error during the work 1 with
+    the file's name."""
     try:
         code = work()
         sys.stdout.flush()
@@ -288,6 +288,13 @@ def exit_status(prog: str, work) -> int:
     except BrokenPipeError:                     # the reader went away (| head): quietly
         stdout_closed()
         return 0
+    except OSError as exc:
+        if exc.filename is None:
+            return internal_error(prog, exc)
+        # Inputs and output folders are checked before the work begins: a file error now
+        # is the machine's (a run folder deleted under a launch, a full disk).
+        say(f"{prog}: failed: {exc.filename}: {exc.strerror or exc}")
+        return 1
     except ComputationError as exc:             # valid input, a goal not reached
         say(f"{prog}: failed: {exc}")
         return 1
@@ -298,8 +305,15 @@ def exit_status(prog: str, work) -> int:
         say(f"{prog}: interrupted")
         return 130
     except Exception as exc:            # noqa: BLE001 - one line; BIPED_DEBUG=1 for more
-        if os.environ.get("BIPED_DEBUG"):
-            raise
-        say(f"{prog}: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows the "
-            f"traceback)")
-        return 1
+        return internal_error(prog, exc)
+
+
+def internal_error(prog: str, exc: Exception) -> int:
+    """One line for an error no check foresaw, status 1; ``BIPED_DEBUG=1`` re-raises it for
+    its traceback."""
+    import os
+    if os.environ.get("BIPED_DEBUG"):
+        raise exc
+    say(f"{prog}: internal error: {type(exc).__name__}: {exc} (BIPED_DEBUG=1 shows the "
+        f"traceback)")
+    return 1

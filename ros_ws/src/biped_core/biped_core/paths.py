@@ -62,13 +62,24 @@ def output_file(path: str | Path, what: str = "output file") -> Path:
     return p
 
 
+# libyaml's parser where PyYAML was built with it: the same documents, about ten times
+# faster than the pure-Python one on the gait library (0.4 s), which every node, every
+# launch and every command reads.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def parse_yaml(text: str) -> Any:
+    """``yaml.safe_load`` of ``text``, with libyaml's parser where there is one."""
+    return yaml.load(text, Loader=_YAML_LOADER)
+
+
 def read_yaml(path: str | Path, what: str) -> Any:
     """Parse a YAML file or raise ConfigError naming it."""
     p = Path(path)
     if p.is_dir():
         raise ConfigError(f"cannot read {what} {p}: it is a folder")
     try:
-        return yaml.safe_load(p.read_text(encoding="utf-8"))
+        return parse_yaml(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError(f"cannot read {what} {p}: {exc.strerror}") from None
     except UnicodeDecodeError:

@@ -22,6 +22,7 @@ from rclpy.qos import (
 )
 
 from biped_core.errors import BipedError
+from biped_core.paths import parse_yaml
 
 SEPARATOR = "=" * 80
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
@@ -114,7 +115,7 @@ def header_stamp_ns(data: bytes, in_sequence: bool = False) -> int:
 
 def qos_from_metadata(text: str, fallback: QoSProfile) -> QoSProfile:
     try:
-        profiles = yaml.safe_load(text) or []
+        profiles = parse_yaml(text) or []
         p = profiles[0]
     except (yaml.YAMLError, IndexError, TypeError, KeyError):
         return fallback
