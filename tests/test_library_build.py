@@ -25,9 +25,9 @@ def test_a_small_library_rebuilt_ten_times_tighter_is_the_same(spec, tmp_path):
     assert a.names() == b.names() and set(a.names()) == set(SMALL_SPEC_GAITS)
     for name in a.names():
         ga, gb = a.gait(name), b.gait(name)
-        # The issue asks 1e-6; not met yet: L18 moved 4.6e-6 in one run (1.1e-7 in others),
-        # the forward-difference gradients carry about six digits (README, rebuilding).
-        assert np.max(np.abs(ga.x_star - gb.x_star)) < 1e-4, name
+        # 4e-10 (L17) and 1.2e-9 (L18) here; with forward-difference gradients L18 had once
+        # moved 4.6e-6 (README, rebuilding).
+        assert np.max(np.abs(ga.x_star - gb.x_star)) < 1e-6, name
         assert ga.residual < 1e-9 and gb.residual < 1e-9
         if ga.source == "designed":
             # Each design ended on SLSQP's convergence test, not a limit, and says so.

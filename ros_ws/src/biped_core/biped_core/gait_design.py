@@ -23,7 +23,12 @@ from .settings import StepSettings
 DESIGN_TOL = 1e-12          # integration tolerance of the design evaluations
 DESIGN_RECORD_DT = 2e-3     # record grid of a design evaluation [s]
 DESIGN_MAX_SOLVER_STEPS = 2000
-FD_STEP = 1e-6              # forward-difference step of the gradients [rad, rad/s]
+# The gradients are central differences with step FD_STEP [rad, rad/s]: their error is the
+# truncation (h^2/6 times the third derivative) plus the integration's noise, about
+# DESIGN_TOL / h; both are near 1e-8 at h = DESIGN_TOL^(1/3). Forward differences at
+# h = 1e-6 carried about six digits: a gait designed again with ten times tighter
+# integration moved by up to 7e-4 in x^- (L19), against 3e-9 with these.
+FD_STEP = 1e-4
 # SLSQP's box around each start: the map is very sensitive to some directions of x^-
 # (singular values of A up to ~300), and unbounded first steps leave the basin of walking.
 BOX = np.array([0.03] * 8 + [0.3] * 8)
@@ -174,8 +179,8 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
 
     Optimizer: scipy's SLSQP (sequential quadratic programming), from each start in turn;
     the criterion has many local minima, so the best feasible result wins. The gradients
-    are forward differences at integration tolerance 1e-12 (``FD_STEP`` = 1e-6, so they
-    carry about six digits), evaluated in one parallel sweep each (``parallel.pmap``); the
+    are central differences at integration tolerance 1e-12 (``FD_STEP`` = 1e-4: about
+    eight digits), evaluated in one parallel sweep each (``parallel.pmap``); the
     cost is integrated as an ODE state, so it is smooth in x^-. The result is then polished
     by the Newton solve of ``periodic_gait`` to a fixed-point residual below 1e-9.
 
@@ -209,10 +214,8 @@ def design_gait(params, spec: GaitSpec, starts: list[np.ndarray], maxiter: int =
         key = np.asarray(z, float).tobytes()
         if key not in jac_cache:
             z = np.asarray(z, float)
-            f0 = values(z)
-            res = many(finite_diff.points(z, FD_STEP, central=False))
-            jac_cache[key] = tuple(finite_diff.quotients([r[k] for r in res], FD_STEP,
-                                                         central=False, f0=f0[k])
+            res = many(finite_diff.points(z, FD_STEP))
+            jac_cache[key] = tuple(finite_diff.quotients([r[k] for r in res], FD_STEP)
                                    for k in range(3))
         return jac_cache[key]
 
