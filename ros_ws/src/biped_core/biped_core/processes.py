@@ -60,11 +60,10 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     try:
         try:
             main = getattr(importlib.import_module(module), function)
-        except Exception as exc:
-            if _stopped(exc):
-                raise _StoppedWhileStarting from None
-            raise
-        if _stops_seen:                 # raised inside a callback, where it was swallowed
+        except Exception:
+            if not _stopped_while_starting():
+                raise
+        if _stopped_while_starting():   # however the import wrapped the stop, or swallowed it
             raise _StoppedWhileStarting
         for sig, handler in previous.items():
             signal.signal(sig, signal.default_int_handler if interrupt else handler)
@@ -79,19 +78,13 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     return main()
 
 
-def _stopped(exc: BaseException) -> bool:
-    """Whether ``exc`` is, or was caused by, a stop during the import. Python and its
-    libraries wrap what they meet: pybind11 turns an exception raised while an extension
-    module initializes (rclpy's) into ImportError, and class creation turns one raised in a
-    descriptor's ``__set_name__`` (``platform.uname_result``'s cached_property, while numpy
-    imports) into RuntimeError."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, _StoppedWhileStarting):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
+def _stopped_while_starting() -> bool:
+    """Whether a stop signal came during the import. An error the import ends with then is
+    that stop, however Python and the libraries wrapped it (pybind11 turns an exception
+    raised while an extension module initializes, rclpy's, into ImportError; class creation
+    turns one raised in a descriptor's ``__set_name__``, ``platform.uname_result``'s while
+    numpy imports, into RuntimeError) or swallowed it."""
+    return bool(_stops_seen)
 
 
 NOT_SOURCED_HINT = ("Run `. tools/env.sh` from the repository (or source "
@@ -102,7 +95,7 @@ def not_sourced(program: str, exc: ImportError, hint: str = NOT_SOURCED_HINT):
     """What a program does when its imports fail: one line saying that the workspace is not
     sourced, exit 2. An ImportError a stop signal caused is that stop (``run`` ends the
     program as stopped), not a set-up error."""
-    if _stopped(exc):
+    if _stopped_while_starting():
         raise _StoppedWhileStarting from None
     say(f"{program}: cannot import {exc.name!r}: the workspace is not sourced. {hint}")
     sys.exit(2)
