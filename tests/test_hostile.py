@@ -449,10 +449,10 @@ def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path
     data = demo_log.read_bytes()
     rng = random.Random(7)
     cases = {"empty": b"", "head": data[:10], "half": data[:len(data) // 2]}
-    for i in range(4):
+    for i in range(6):
         cut = rng.randrange(20, len(data) - 1)
         cases[f"cut{i}"] = data[:cut]
-    for i in range(5):
+    for i in range(8):
         b = bytearray(data)
         pos = rng.randrange(100, len(data) - 200)
         b[pos] ^= 0xFF

@@ -53,8 +53,8 @@ def test_a_small_library_rebuilt_ten_times_tighter_has_the_same_feasible_transit
 
 
 @pytest.mark.xfail(strict=False, reason="open (README, rebuilding): the least peak torque "
-                   "of gait1 -> L17 lies within 1e-4 of its envelope bound, and COBYQA, "
-                   "ending at its evaluation limit, decides the side by its last digits")
+                   "of gait1 -> L17 lies on its design bound (the envelope less 0.1 %), and "
+                   "COBYQA, ending at its evaluation limit, decides the side by its last digits")
 def test_a_small_library_rebuilt_ten_times_tighter_keeps_each_transitions_torque_bound(
         rebuilt):
     """Within the torque envelope in both builds, or without the bound in both."""

@@ -97,8 +97,7 @@ def add_gait(params, lib: GaitLibrary, name: str, step_length: float,
     pairs = [p for n in near for p in ((n, name), (name, n))]
     say(f"gait {name}: designing the transitions {', '.join(f'{a}->{b}' for a, b in pairs)}")
     results = pmap(transition_task, [(params, lib, a, b, transition_maxiter, 1.0)
-                                           for a, b in pairs],
-                   desc="transitions")
+                                     for a, b in pairs], desc="transitions")
     for (a, b), tr in zip(pairs, results):
         lib.transitions[(a, b)] = tr
         why = tr.info.get("why_infeasible") or []
