@@ -28,6 +28,7 @@ from biped_interfaces.srv import (
 )
 
 HISTORY = 500           # the latest statuses and impacts a client keeps
+ANSWER_WAIT = 1.0       # [s] how long wait_ready waits for an answer before it asks again
 
 
 class Client(Node):
@@ -82,21 +83,33 @@ class Client(Node):
         self.gait_status = msg
         self.received += 1
 
-    def call(self, name: str, request, timeout: float = 10.0):
+    def _request(self, name: str, request, timeout: float):
+        """Send ``request`` to the service ``name`` and serve callbacks until it is answered
+        or ``timeout`` passes: its future (withdrawn if unanswered)."""
         client = self.clients_[name]
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise BipedError(f"service {client.srv_name} is not available (is the system "
-                             f"running on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}?)")
         future = client.call_async(request)
         deadline = time.monotonic() + timeout
         while not future.done() and time.monotonic() < deadline:
             self.spin(0.05)
         if not future.done():
+            client.remove_pending_request(future)
+        return future
+
+    def call(self, name: str, request, timeout: float = 10.0):
+        client = self.clients_[name]
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise BipedError(f"service {client.srv_name} is not available (is the system "
+                             f"running on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}?)")
+        future = self._request(name, request, timeout)
+        if not future.done():
             raise BipedError(f"service {client.srv_name} did not answer within {timeout:g} s")
         return future.result()
 
     def wait_ready(self, system: System | None, timeout: float = 60.0) -> None:
-        """Until every service answers and every node has subscribed to its inputs."""
+        """Until every service is matched, every node has subscribed to its inputs, and a
+        request has been answered (``service_is_ready`` sees the server's request reader;
+        a response sent before the server has matched this client's response reader is
+        lost, and a first call then waited in vain: list_gaits, once, under load)."""
         need = {T.STATE.name: 1 + bool(system and system.record),
                 T.IMPACT.name: 1 + bool(system and system.record),
                 T.STEP_COMMAND.name: 1, T.TORQUE.name: 1}
@@ -106,7 +119,10 @@ class Client(Node):
             missing += [f"subscribers of {t}" for t, n in need.items()
                         if self.count_subscribers(t) < n]
             if not missing:
-                return
+                # list_gaits changes nothing: asked again until it answers
+                if self._request("list_gaits", ListGaits.Request(), ANSWER_WAIT).done():
+                    return
+                missing = [f"an answer of {self.clients_['list_gaits'].srv_name}"]
             if system is not None and system.dead():
                 name, code = next(iter(system.dead().items()))
                 raise BipedError(system.death(name, code, " while starting"))
