@@ -1,9 +1,12 @@
 """Periodic gait design (paper section 2.2, eq. 10), the shipped gait library beyond the
 paper, multi-hop transitions and the robustness map."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from biped_core.dlqr import closed_loop_eigenvalues
+from biped_core.gait import zero_dynamics_values
 from biped_core.gait_design import GaitSpec, design_gait, evaluate_gait
 from biped_core.hybrid import Simulator
 from biped_core.model import NU
@@ -17,7 +20,10 @@ PHYSICAL = ("normal force", "friction cone", "swing foot above ground", "theta_d
 
 
 def physical_margins(sim, gait, params):
+    """The design's constraints at the gait, judged as a verdict is: on a 1 ms grid and at
+    every step of the integrator (a design samples its 2 ms grid only)."""
     spec = GaitSpec.from_params(params, gait.step_length, gait.step_duration)
+    spec = replace(spec, settings=replace(spec.settings, record_dt=1e-3, grid_only=False))
     ev = evaluate_gait(sim, gait.x_star, spec)
     return ev.margins, ev
 
@@ -64,6 +70,18 @@ def test_every_library_gait_is_periodic_stable_and_feasible(params, library, set
         for k, K in g.gains.items():
             rho = np.max(np.abs(closed_loop_eigenvalues(lin, K)))
             assert rho < 1.0, (name, k, rho)
+
+
+def test_every_designed_gait_keeps_the_zero_dynamics_band_of_the_gait_it_starts_from(library,
+                                                                                   spec):
+    """[q2, theta_dot, dq2] of x* within ``zero_dynamics_within`` of its start's: what eq. (26)
+    must correct in one step."""
+    band = np.asarray(spec["zero_dynamics_within"], dtype=float)
+    for entry in spec["designed"]:
+        g, start = library.gait(entry["name"]), library.gait(entry["starts"][0])
+        gap = np.abs(zero_dynamics_values(g.x_star) - zero_dynamics_values(start.x_star))
+        assert np.all(gap <= band), (entry["name"], gap, band)
+        assert g.design["converged"] is True, entry["name"]
 
 
 def test_every_neighbouring_pair_has_a_transition(library):

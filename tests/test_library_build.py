@@ -43,22 +43,16 @@ def test_a_small_library_rebuilt_ten_times_tighter_has_the_same_gaits(rebuilt):
             assert abs(ga.design["cost"] - gb.design["cost"]) <= 1e-3 * ga.design["cost"]
 
 
-def test_a_small_library_rebuilt_ten_times_tighter_has_the_same_feasible_transitions(rebuilt):
+def test_a_small_library_rebuilt_ten_times_tighter_has_the_same_transitions(rebuilt):
+    """The same xi, each feasible, each within the torque envelope in both builds or without
+    it in both, each design ended on SLSQP's convergence test."""
     a, b = rebuilt
     assert a.transitions.keys() == b.transitions.keys() and len(a.transitions) == 2
     for key, ta in a.transitions.items():
         tb = b.transitions[key]
         assert ta.feasible and tb.feasible, key
-        assert isinstance(ta.info["converged"], bool)
-
-
-@pytest.mark.xfail(strict=False, reason="open (README, rebuilding): the least peak torque "
-                   "of gait1 -> L17 lies on its design bound (the envelope less 0.1 %), and "
-                   "COBYQA, ending at its evaluation limit, decides the side by its last digits")
-def test_a_small_library_rebuilt_ten_times_tighter_keeps_each_transitions_torque_bound(
-        rebuilt):
-    """Within the torque envelope in both builds, or without the bound in both."""
-    a, b = rebuilt
-    for key, ta in a.transitions.items():
-        tb = b.transitions[key]
+        assert ta.info["converged"] is True and tb.info["converged"] is True, key
         assert np.isfinite(ta.info["torque_bound"]) == np.isfinite(tb.info["torque_bound"]), key
+        # 4e-6 (gait1 -> L17) and 2e-6 (L17 -> L18) here.
+        assert np.max(np.abs(ta.xi - tb.xi)) < 1e-4, key
+        assert abs(ta.info["peak_torque"] - tb.info["peak_torque"]) < 1e-4, key

@@ -2,10 +2,14 @@
 import numpy as np
 import pytest
 
-from biped_core.constraints import PhysicalLimits
 from biped_core.experiments import transition_experiment
 from biped_core.hybrid import Simulator
-from biped_core.transition import design_xi, transition_margins, transition_step
+from biped_core.transition import (
+    design_xi,
+    step_limits,
+    transition_margins,
+    transition_step,
+)
 
 
 @pytest.fixture(scope="module")
@@ -14,19 +18,25 @@ def runs(params, library):
             for b in (None, "direct", "naive")}
 
 
-@pytest.mark.parametrize("pair", [("gait2", "gait1"), ("gait1", "gait2")])
-def test_library_xi_meets_every_constraint(params, library, settings, pair):
-    src, dst = (library.gait(n) for n in pair)
-    xi = library.transition(*pair).xi
+def test_every_library_xi_meets_every_constraint_and_its_torque_bound(params, library,
+                                                                       settings):
+    """Each of the library's transitions walked again from its source's x^+ (1 ms grid and
+    the integrator's steps): eq. (26), every physical constraint, and the torque bound it
+    was designed within (the envelope, or u_max where the library says inf)."""
     sim = Simulator.from_params(params)
-    ts = transition_step(sim, src, dst, xi, settings(pair[0], record_dt=1e-3))
-    assert ts.final_state_error < params.transition_delta            # eq. (26)
-    m = transition_margins(ts, PhysicalLimits.from_params(params), params.transition_delta)
     names = ["(26)", "normal force", "friction", "swing foot above ground", "theta_dot",
              "lift-off", "impact", "torque"]
-    for name, v in zip(names, m):
-        assert v > 0, name
-    assert ts.step.impacted and ts.step.fall is None
+    assert len(library.transitions) == 16
+    for (a, b), tr in library.transitions.items():
+        ts = transition_step(sim, library.gait(a), library.gait(b), tr.xi,
+                             settings(a, record_dt=1e-3))
+        assert ts.final_state_error < params.transition_delta, (a, b)        # eq. (26)
+        m = transition_margins(ts, step_limits(params, tr.info["torque_bound"]),
+                               params.transition_delta)
+        for name, v in zip(names, m):
+            assert v > 0, (a, b, name, v)
+        assert ts.step.impacted and ts.step.fall is None, (a, b)
+        assert tr.feasible and tr.info["converged"] is True, (a, b)
 
 
 def test_transition_converges_to_gait1_within_physical_limits(runs, params):

@@ -142,12 +142,12 @@ def test_a_transition_with_no_feasible_route_is_refused_with_the_reason(tmp_path
 def test_no_command_writes_into_the_shipped_data_by_default(tmp_path):
     before = data_digest()
     proc = biped("transition", "design", "--from", "gait2", "--to", "gait1", "--save",
-                 "--maxiter", "20", cwd=tmp_path)
-    # 20 evaluations do not reach a feasible xi: saved marked so, and status 1.
+                 "--maxiter", "2", cwd=tmp_path)
+    # Two SLSQP iterations do not reach a feasible xi: saved marked so, and status 1.
     assert proc.returncode == 1 and "marked INFEASIBLE" in proc.stderr, proc.stderr
     assert (tmp_path / "gait_library.yaml").is_file()
     again = biped("transition", "design", "--from", "gait2", "--to", "gait1", "--save",
-                  "--maxiter", "20", cwd=tmp_path)
+                  "--maxiter", "2", cwd=tmp_path)
     assert again.returncode == 2 and "exists and was not read" in again.stderr
     assert data_digest() == before
 

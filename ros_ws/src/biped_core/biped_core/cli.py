@@ -16,6 +16,7 @@ from . import study_commands as S
 from .modes import Engine, SimMode
 from .paths import paper_experiment
 from .processes import say
+from .transition import DESIGN_MAXITER as TRANSITION_MAXITER
 
 
 def _common(p: argparse.ArgumentParser, library: bool = True) -> None:
@@ -70,8 +71,8 @@ def _design(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restarts", type=int, default=2, help="SLSQP restarts per start")
     p.add_argument("--box-scale", type=float, help="search box around the start, as a "
                                                    "fraction of the default one")
-    p.add_argument("--transition-maxiter", type=int, default=300,
-                   help="evaluations per phase of each transition design")
+    p.add_argument("--transition-maxiter", type=int, default=TRANSITION_MAXITER,
+                   help="SLSQP iterations of each transition design")
 
 
 def _sub(parent, name: str, func, help: str, **common) -> argparse.ArgumentParser:
@@ -165,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="store xi in a library file (--out, or the --library file, or "
                         "gait_library.yaml here; an infeasible xi is stored marked so)")
     p.add_argument("--out", help="library file to write with --save")
-    p.add_argument("--maxiter", type=int, default=300, help="evaluations per design phase")
+    p.add_argument("--maxiter", type=int, default=TRANSITION_MAXITER,
+                   help="SLSQP iterations of the design")
     p = _sub(tr, "simulate", C.transition_simulate, "walk a transition (or a baseline)")
     p.add_argument("--from", dest="source", required=True, help="the gait it starts from")
     p.add_argument("--to", dest="target", required=True, help="the gait it leads to")

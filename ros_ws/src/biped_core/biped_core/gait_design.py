@@ -65,7 +65,7 @@ class GaitSpec:
         if torque_bound is not None:
             lim = replace(lim, torque=min(lim.torque, torque_bound))
         st = StepSettings.from_params(params, step_time, rtol=tol, atol=tol,
-                                      record_dt=DESIGN_RECORD_DT, cost=True,
+                                      record_dt=DESIGN_RECORD_DT, grid_only=True, cost=True,
                                       max_steps=DESIGN_MAX_SOLVER_STEPS)
         return cls(step_length, speed, lim, params.design, step_time, st)
 

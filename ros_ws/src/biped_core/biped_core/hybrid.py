@@ -143,21 +143,25 @@ class Simulator:
                                   self.controller, output, settings.cost,
                                   plant=self.model if self.mismatched else None)
         grid = settings.record_dt
+        only_grid = bool(grid) and settings.grid_only
         self._last_cost = float("nan")
 
-        def record_grid(dense, t_from, t_to):
-            if grid:
-                for k in range(int(np.floor(t_from / grid)) + 1, int(np.floor(t_to / grid)) + 1):
-                    if k * grid < t_to:
-                        ts.append(k * grid)
-                        xs.append(dense(k * grid)[:NX])
-                        loads.append(None)
+        next_k = [1]                # the next grid point to record: next_k * grid
+
+        def record_grid(dense, t_to):
+            while grid and next_k[0] * grid < t_to:
+                ts.append(next_k[0] * grid)
+                xs.append(dense(next_k[0] * grid)[:NX])
+                loads.append(None)
+                next_k[0] += 1
 
         def on_step(t, y):
-            record_grid(solver.dense_output() if grid else None, ts[-1], t)
-            ts.append(t)
-            xs.append(y[:NX].copy())
-            loads.append(solver.load_at_y())
+            if grid and next_k[0] * grid < t:
+                record_grid(solver.dense_output(), t)
+            if not only_grid:
+                ts.append(t)
+                xs.append(y[:NX].copy())
+                loads.append(solver.load_at_y())
 
         try:
             hit = advance(solver, events, g_prev, on_step, settings.max_steps)
@@ -168,7 +172,8 @@ class Simulator:
                 self._last_cost = float(solver.y[NX])
             return f"no impact within {settings.t_max:.3f} s"
         ev, te, ye = hit
-        record_grid(solver.dense_output() if grid else None, ts[-1], te)
+        if grid and next_k[0] * grid < te:
+            record_grid(solver.dense_output(), te)
         ts.append(te)
         xs.append(ye[:NX].copy())
         if settings.cost:

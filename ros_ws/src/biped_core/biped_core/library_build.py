@@ -18,6 +18,7 @@ from .parallel import pmap
 from .params import number_field
 from .poincare import Linearization, closed_loop_fixed_point, jacobians, periodic_gait
 from .settings import StepSettings
+from .transition import DESIGN_MAXITER as TRANSITION_MAXITER
 from .transition import DESIGN_TOL as XI_DESIGN_TOL
 from .transition import design_xi
 
@@ -70,7 +71,6 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
     return gait
 
 
-TRANSITION_MAXITER = 300      # COBYQA's evaluations per phase of a transition's design
 
 
 def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,

@@ -23,6 +23,7 @@ from .engine_gains import (
     EngineOrbit,
     engine_jacobians,
     engine_settings,
+    made_with,
     newton,
     on_x,
 )
@@ -166,21 +167,38 @@ def settle_with_feedback(params, spec: PlantSpec, gait: Gait, settings: StepSett
                            f"Newton")
 
 
+def stored_orbits(params, spec: PlantSpec, lib, exclude=()) -> dict[str, np.ndarray]:
+    """The library's own orbits on this engine (z: x* and the carry), of the gaits not in
+    ``exclude``, where they are current (``made_with``) and have no offset: starts for a
+    continuation to a gait named alone (``biped gains --engine mujoco --gait L17``)."""
+    out, stamp = {}, made_with(params, spec.engine)
+    for name in lib.names():
+        e = lib.gait(name).engine_entry(spec.engine, params.control.control_rate)
+        offset = e.get("beta_offset") if e else None
+        if name in exclude or not e or e.get("made_with") != stamp or \
+                (offset is not None and np.any(offset)):
+            continue
+        out[name] = np.concatenate([e["fixed_point"], e["carry"]])
+    return out
+
+
 def engine_orbits(params, spec: PlantSpec, lib, names: list[str], progress=None
                   ) -> tuple[dict[str, EngineOrbit], dict[str, str]]:
     """The engine's orbits of the gaits ``names``, from scratch: each gait's walk without
     feedback gives a seed where it settles (``settle_without_feedback``), Newton from it
     the orbit where it converges; the other gaits come by continuation from a neighbour in
-    step length, from its orbit, or else from its seed, until no more are found. Returns
+    step length, from its orbit (found here, or the library's own where it is current:
+    ``stored_orbits``), or else from its seed, until no more are found. Returns
     (orbits, why each missing one is missing). A gait still without an orbit gets the one
     its walk under the design model's K1 settles on, with its offset
     (``settle_with_feedback``)."""
     say = progress or (lambda msg: None)
     found: dict[str, EngineOrbit] = {}
-    seeds: dict[str, np.ndarray] = {}
+    seeds = stored_orbits(params, spec, lib, exclude=names)
     why: dict[str, str] = {}
-    order = [n for n in lib.names() if n in names]
-    for name in order:
+    order = lib.names()                     # in step length: who neighbours whom
+    targets = [n for n in order if n in names]
+    for name in targets:
         g = lib.gait(name)
         try:
             seeds[name] = settle_without_feedback(params, spec, g, engine_settings(params, g),
@@ -192,9 +210,9 @@ def engine_orbits(params, spec: PlantSpec, lib, names: list[str], progress=None
     tried: set[tuple[str, str, bool]] = set()
     furthest: dict[str, tuple[float, np.ndarray]] = {}      # the nearest orbit continued to
     progressed = True
-    while progressed and any(n not in found for n in order):
+    while progressed and any(n not in found for n in targets):
         progressed = False
-        for name in [n for n in order if n not in found]:
+        for name in [n for n in targets if n not in found]:
             i = order.index(name)
             for near in (order[j] for j in (i - 1, i + 1) if 0 <= j < len(order)):
                 start = found[near].z_star if near in found and not np.any(found[near].beta) \
@@ -214,7 +232,7 @@ def engine_orbits(params, spec: PlantSpec, lib, names: list[str], progress=None
                     part = getattr(exc, "furthest", None)
                     if part is not None and part[0] > furthest.get(name, (0.0, None))[0]:
                         furthest[name] = part
-    for name in [n for n in order if n not in found]:      # an orbit with an offset
+    for name in [n for n in targets if n not in found]:      # an orbit with an offset
         g = lib.gait(name)
         try:
             if name not in furthest:
@@ -225,4 +243,4 @@ def engine_orbits(params, spec: PlantSpec, lib, names: list[str], progress=None
                                        found_by="the walk under the design model's K1")
         except ComputationError as exc:
             why[name] = f"{why.get(name, '')}; {exc}".lstrip("; ")
-    return found, {n: why[n] for n in order if n not in found}
+    return found, {n: why[n] for n in targets if n not in found}

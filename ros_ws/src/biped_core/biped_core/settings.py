@@ -27,6 +27,10 @@ class StepSettings:
     rtol: float = ANALYSIS_TOL
     atol: float = ANALYSIS_TOL
     record_dt: float | None = None      # also record on this uniform grid (continuous mode)
+    # Record the grid and the step's two ends only, not the solver's own steps: then every
+    # extremum over the step (peak torque, least normal force, clearance) is a function of
+    # the initial state alone, not of where the tolerance put the steps (the designs).
+    grid_only: bool = False
     theta_stop: float | None = None     # end the step when theta reaches this (no impact)
     impact: bool = True                 # False: ignore the ground (virtual continuation)
     cost: bool = False                  # also integrate int ||u||^2 dt (continuous mode)
@@ -57,4 +61,5 @@ class StepSettings:
     def strict(self) -> "StepSettings":
         """The continuous mode at tolerance 1e-12 with these limits: fixed points, Jacobians."""
         return replace(self, mode=SimMode.CONTINUOUS, rtol=STRICT_TOL, atol=STRICT_TOL,
-                       record_dt=None, theta_stop=None, impact=True, cost=False)
+                       record_dt=None, grid_only=False, theta_stop=None, impact=True,
+                       cost=False)

@@ -159,7 +159,9 @@ def transition_design(d: dict) -> str:
     out = [f"xi = [{xi}], xi'xi = {d['cost']:.4f}; final-state error (26) "
            f"{d['final_state_error']:.4g} (delta {d['delta']:g}), peak torque "
            f"{number(d['peak_torque'], '.4f')} N m (bound {number(d['torque_bound'], '.4f')}); "
-           f"{d['evaluations']} evaluations in {d['seconds']:.1f} s"]
+           f"SLSQP: {d['iterations']} iterations, {d['evaluations']} evaluations in "
+           f"{d['seconds']:.1f} s, "
+           + ("converged" if d["converged"] else f"NOT converged ({d['optimizer_message']})")]
     out.append(f"{d['from']} -> {d['to']}: feasible" if d["feasible"] else
                f"{d['from']} -> {d['to']}: NOT feasible: " + "; ".join(d["why_infeasible"]))
     return "\n".join(out)

@@ -8,10 +8,12 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, minimize
+from scipy.optimize import minimize
 
 from . import constraints as C
+from . import finite_diff
 from .control import transition_output
+from .errors import ComputationError
 from .gait import nominal_step, zero_dynamics_values
 from .hybrid import Simulator
 from .library import Gait
@@ -70,7 +72,9 @@ class TransitionDesign:
     evaluations: int
     seconds: float
     torque_bound: float = float("inf")  # the torque envelope the design kept (inf: u_max only)
-    converged: tuple[bool, ...] = ()    # each phase ended on COBYQA's convergence test
+    converged: bool = False             # the design ended on SLSQP's convergence test
+    message: str = ""                   # the optimizer's last word
+    iterations: int = 0
 
     @property
     def peak_torque(self) -> float:
@@ -92,8 +96,9 @@ class TransitionDesign:
                 "peak_torque": self.peak_torque, "torque_bound": self.torque_bound,
                 "feasible": self.feasible, "why_infeasible": self.why_infeasible(),
                 "optimizer": self.optimizer, "evaluations": self.evaluations,
-                "converged": all(self.converged) if self.converged else None,
-                "phases_converged": list(self.converged), "seconds": self.seconds}
+                "converged": self.converged,
+                "optimizer_message": self.message, "iterations": self.iterations,
+                "seconds": self.seconds}
 
 
 # The optimizer meets (26) and the torque bound with 0.1 % to spare, so that they still hold
@@ -103,6 +108,12 @@ class TransitionDesign:
 # are active at the optimum.
 DESIGN_MARGIN = 0.999
 DESIGN_TOL = 1e-10
+DESIGN_RECORD_DT = 2e-3     # the design's sample grid [s]
+DESIGN_MAXITER = 200        # SLSQP's iterations (1-33 in the shipped library, 80 at most seen)
+# Central differences at integration tolerance 1e-10: the integration's noise (about
+# DESIGN_TOL / h) and the truncation (h^2 times the third derivative) are both near 1e-7.
+FD_STEP = 5e-4
+FTOL = 1e-10                # SLSQP's test on xi'xi [rad^2] (xi'xi is 0.01-1 here)
 N_MARGINS = 2 + len(C.MODEL_CONSTRAINTS)    # (26), an impact at all, the physical constraints
 
 
@@ -135,8 +146,22 @@ def torque_envelope(params, sim: Simulator, *gaits: Gait) -> float:
     return params.transition_torque_envelope * max(peaks)
 
 
+def torque_samples(step: StepRecord, limit: float, n: int) -> np.ndarray:
+    """limit - |u_i(t_k)| at each sample of the step and each joint (> 0 where it holds),
+    padded to ``n`` samples with the last (the impact's): the torque bound as smooth
+    inequalities, one per sample. Their minimum (the bound less the peak, one value) has a
+    kink wherever the peak passes from one sample or joint to another. Padding with the
+    impact's row keeps each inequality continuous as the step grows by a sample."""
+    u = np.abs(np.asarray(step.u, dtype=float))
+    if len(u) > n:
+        raise ComputationError(f"a transition step of {len(u)} samples (at most {n})")
+    u = np.vstack([u, np.repeat(u[-1:], n - len(u), axis=0)])
+    return (limit - u).ravel()
+
+
 def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
-              maxiter: int = 300, torque_bound: float | None = None) -> TransitionDesign:
+              maxiter: int = DESIGN_MAXITER, torque_bound: float | None = None
+              ) -> TransitionDesign:
     """Minimize xi'xi (eq. 25) subject to (26) and the physical constraints.
 
     Physical constraints along the transition step (``constraints``): normal force > 0,
@@ -144,67 +169,63 @@ def design_xi(params, source: Gait, target: Gait, rtol: float = DESIGN_TOL,
     theta_dot > 0, and |u_i(t)| <= the torque bound (default: ``torque_envelope``; pass
     inf for the paper's problem, which keeps only the actuators' u_max).
 
-    Optimizer: scipy's COBYQA, a derivative-free, model-based trust-region method for
-    nonlinear constraints (Ragonneau & Zhang). Like the paper's pattern search it needs no
-    gradients (the constraints are extrema over the step, only piecewise smooth, and every
-    evaluation is a numerical integration), but it builds quadratic models and needs far
-    fewer evaluations. It runs in two deterministic phases: (1) from xi = 0, minimize the
-    peak torque under the other constraints, which finds a point inside the torque bound
-    if there is one; (2) from there, minimize xi'xi under all the constraints.
+    Optimizer: scipy's SLSQP from xi = 0, with central-difference gradients (``FD_STEP``).
+    The torque bound is one smooth inequality per sample and joint (``torque_samples``),
+    since it is the one that is active at the optimum (eq. 26 is the other); the step is
+    recorded on a fixed time grid only (``StepSettings.grid_only``), so that every value
+    is a function of xi alone and not of where the integrator put its steps. Both together
+    make the design end on SLSQP's convergence test at the same xi when the last digits
+    of the arithmetic change (``biped library build --tolerance-factor``).
     """
     delta = params.transition_delta
     sim = Simulator.from_params(params)
     t_start = time.perf_counter()
     if torque_bound is None:
         torque_bound = torque_envelope(params, sim, source, target)
-    bounded = bool(np.isfinite(torque_bound))
     limits = step_limits(params, torque_bound)
     design_limits = step_limits(params, torque_bound * DESIGN_MARGIN)
     settings = StepSettings.from_params(params, source.step_duration, rtol=rtol, atol=rtol,
-                                        record_dt=2e-3)
-    cache: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
+                                        record_dt=DESIGN_RECORD_DT, grid_only=True)
+    n_samples = int(np.ceil(settings.t_max / DESIGN_RECORD_DT)) + 2
+    n_con = N_MARGINS - 1 + n_samples * NU
+    cache: dict[bytes, np.ndarray] = {}
     count = [0]
 
-    def evaluate(xi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """(peak torque, every margin, every margin but the torque's)."""
+    def constraints(xi: np.ndarray) -> np.ndarray:
+        """Every inequality of the design (> 0 when met): (26), the other physical
+        constraints, an impact at all, then the torque at each sample."""
         key = np.asarray(xi, dtype=float).tobytes()
         if key not in cache:
             count[0] += 1
             try:
                 ts = transition_step(sim, source, target, np.asarray(xi, float), settings)
-                cache[key] = (ts.step.peak_torque if ts.step.impacted else np.inf,
-                              transition_margins(ts, design_limits, delta, DESIGN_MARGIN),
-                              transition_margins(ts, design_limits, delta, DESIGN_MARGIN,
-                                                 torque=False))
             except (RuntimeError, np.linalg.LinAlgError):
-                cache[key] = (np.inf, -np.ones(N_MARGINS), -np.ones(N_MARGINS - 1))
+                ts = None
+            if ts is None or not ts.step.impacted:
+                cache[key] = -np.ones(n_con)
+            else:
+                cache[key] = np.concatenate([
+                    transition_margins(ts, design_limits, delta, DESIGN_MARGIN, torque=False),
+                    torque_samples(ts.step, design_limits.torque, n_samples)])
         return cache[key]
 
-    options = {"maxfev": maxiter, "initial_tr_radius": 0.05, "final_tr_radius": 1e-5}
-    xi0 = np.zeros(NU)
-    phases, converged = 1, []
-    if bounded:
-        # Phase 1: least peak torque under (26) and the other physical constraints.
-        others = NonlinearConstraint(lambda xi: evaluate(xi)[2], 0.0, np.inf)
-        res1 = minimize(lambda xi: min(evaluate(xi)[0], 1e3), xi0, method="COBYQA",
-                        constraints=[others], options=options)
-        xi0 = np.asarray(res1.x, dtype=float)
-        phases = 2
-        converged.append(res1.status == 0)
-    res = minimize(lambda xi: float(xi @ xi), xi0, method="COBYQA",
-                   constraints=[NonlinearConstraint(lambda xi: evaluate(xi)[1], 0.0, np.inf)],
-                   options=options)
+    def jacobian(xi: np.ndarray) -> np.ndarray:
+        return finite_diff.jacobian(lambda pts: [constraints(p) for p in pts],
+                                    np.asarray(xi, dtype=float), FD_STEP)
+
+    res = minimize(lambda xi: float(xi @ xi), np.zeros(NU), jac=lambda xi: 2.0 * xi,
+                   method="SLSQP", constraints=[{"type": "ineq", "fun": constraints,
+                                                 "jac": jacobian}],
+                   options={"maxiter": maxiter, "ftol": FTOL})
     xi = np.asarray(res.x, dtype=float)
-    converged.append(res.status == 0)
-    if bounded and not np.all(evaluate(xi)[1] > 0) and np.all(evaluate(xi0)[1] > 0):
-        xi = xi0                    # phase 2 ended outside: keep the feasible phase-1 point
     seconds = time.perf_counter() - t_start
-    final = transition_step(sim, source, target, xi, replace(settings, record_dt=1e-3))
+    final = transition_step(sim, source, target, xi, replace(settings, record_dt=1e-3,
+                                                             grid_only=False))
     m = transition_margins(final, limits, delta)
     return TransitionDesign(
         xi=xi, cost=float(xi @ xi), final_state_error=final.final_state_error, delta=delta,
         margins=final.step.margins(limits) if final.step.impacted else {},
         feasible=bool(np.all(m > 0)),
-        optimizer=f"scipy.optimize.minimize(method='COBYQA'), {phases} phase(s)",
+        optimizer="scipy.optimize.minimize(method='SLSQP'), central differences",
         evaluations=count[0], seconds=seconds, torque_bound=float(torque_bound),
-        converged=tuple(converged))
+        converged=res.status == 0, message=str(res.message), iterations=int(res.nit))
