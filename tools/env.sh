@@ -15,6 +15,12 @@ export AMENT_PREFIX_PATH="$_biped_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$_biped_venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export PYTHONNOUSERSITE=1
+# Fast DDS for every node however it is started (biped-ros launch, a node's entry point, a
+# container of docker/compose.yaml), unless the environment says otherwise: publish from
+# the calling thread (one thread hand-off less per message, about 75 us less per lockstep
+# round trip here), and the project's writer profile (a 50 ms heartbeat: see the file).
+export RMW_FASTRTPS_PUBLICATION_MODE="${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}"
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_biped_root/ros_ws/src/biped_bringup/config/fastdds_profiles.xml}"
 if [ -f "$_biped_root/ros_ws/install/local_setup.sh" ]; then
   COLCON_CURRENT_PREFIX="$_biped_root/ros_ws/install" . "$_biped_root/ros_ws/install/local_setup.sh"
 fi

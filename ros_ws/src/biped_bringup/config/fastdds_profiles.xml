@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS settings of the nodes the launcher starts (FASTRTPS_DEFAULT_PROFILES_FILE,
+<!-- Fast DDS settings of every node (FASTRTPS_DEFAULT_PROFILES_FILE, set by tools/env.sh
      unless the environment names a file of its own). Only what differs from Fast DDS's
      defaults is here.
      heartbeatPeriod: a reliable writer asks its readers to acknowledge every 50 ms instead

@@ -70,12 +70,8 @@ def ros_env(domain_id: int) -> dict:
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    # Publish from the calling thread: one thread hand-off less per message, about 75 us
-    # less per lockstep round trip on this machine.
-    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    # Fast DDS's settings for the nodes (a reliable writer's heartbeat period: see the file).
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(
-        Path(get_package_share_directory("biped_bringup")) / "config" / "fastdds_profiles.xml"))
+    # Fast DDS's publication mode and writer profile come from tools/env.sh, the environment
+    # of every command and container.
     return env
 
 
