@@ -148,10 +148,11 @@ def torque_envelope(params, sim: Simulator, *gaits: Gait) -> float:
 
 def torque_samples(step: StepRecord, limit: float, n: int) -> np.ndarray:
     """limit - |u_i(t_k)| at each sample of the step and each joint (> 0 where it holds),
-    padded to ``n`` samples with the last (the impact's): the torque bound as smooth
-    inequalities, one per sample. Their minimum (the bound less the peak, one value) has a
-    kink wherever the peak passes from one sample or joint to another. Padding with the
-    impact's row keeps each inequality continuous as the step grows by a sample."""
+    padded to ``n`` samples with the last (the impact's): the torque constraint of eqs.
+    (25)-(26) as smooth inequalities, one per sample. Their minimum (the bound less the
+    peak, one value) has a kink wherever the peak passes from one sample or joint to
+    another. Padding with the impact's row keeps each inequality continuous as the step
+    grows by a sample."""
     u = np.abs(np.asarray(step.u, dtype=float))
     if len(u) > n:
         raise ComputationError(f"a transition step of {len(u)} samples (at most {n})")
