@@ -392,8 +392,11 @@ def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(t
         n = sum(m.run_id == run for m in c.impacts)
         assert rosutil.spin_until(c, lambda: sum(m.run_id == run for m in c.impacts) >= n + 3,
                                   60), "the manager is wedged"
-        # 5: a push the controller answers beyond the torque limit
-        assert c.call("push", ApplyPush.Request(impulse=[0.0, 0.3, 0.0])).success
+        # 5: a push the controller answers beyond the torque limit. The push lands at the
+        # next tick, whatever the phase of the step: 0.3 N s sideways broke the friction cone
+        # and then nothing else at some phases (1 run in 8 under load); after 1.5 N s the
+        # next impact fails to lift off and the torque leaps past the limit (6 of 6).
+        assert c.call("push", ApplyPush.Request(impulse=[0.0, 1.5, 0.0])).success
         assert rosutil.spin_until(c, lambda: any(
             m.run_id == run and m.status in (RunStatus.FALLEN, RunStatus.CONSTRAINT_VIOLATED,
                                               RunStatus.LOCKSTEP_TIMEOUT)
@@ -403,7 +406,7 @@ def test_hostile_resets_get_answers_and_a_torque_violation_is_reported_as_such(t
         assert not any(m.status == RunStatus.LOCKSTEP_TIMEOUT for m in statuses)
         assert any(m.status == RunStatus.CONSTRAINT_VIOLATED and "torque" in m.reason
                    for m in statuses), \
-            [m.reason for m in statuses]
+            "; ".join(f"{m.status}: {m.reason}" for m in statuses if m.reason)
         r = c.call("reset", ResetSimulation.Request(gait="gait2"), 30)
         assert r.success and r.run_id != run
         assert rosutil.spin_until(c, lambda: sum(m.run_id == r.run_id for m in c.impacts) >= 4,
