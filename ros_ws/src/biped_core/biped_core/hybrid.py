@@ -148,16 +148,20 @@ class Simulator:
 
         next_k = [1]                # the next grid point to record: next_k * grid
 
-        def record_grid(dense, t_to):
-            while grid and next_k[0] * grid < t_to:
+        def record_grid(t_to):
+            """The grid points before ``t_to``, from the last step's dense output (built
+            only when a point is due)."""
+            if not grid or next_k[0] * grid >= t_to:
+                return
+            dense = solver.dense_output()
+            while next_k[0] * grid < t_to:
                 ts.append(next_k[0] * grid)
                 xs.append(dense(next_k[0] * grid)[:NX])
                 loads.append(None)
                 next_k[0] += 1
 
         def on_step(t, y):
-            if grid and next_k[0] * grid < t:
-                record_grid(solver.dense_output(), t)
+            record_grid(t)
             if not only_grid:
                 ts.append(t)
                 xs.append(y[:NX].copy())
@@ -172,8 +176,7 @@ class Simulator:
                 self._last_cost = float(solver.y[NX])
             return f"no impact within {settings.t_max:.3f} s"
         ev, te, ye = hit
-        if grid and next_k[0] * grid < te:
-            record_grid(solver.dense_output(), te)
+        record_grid(te)
         ts.append(te)
         xs.append(ye[:NX].copy())
         if settings.cost:

@@ -71,8 +71,6 @@ def design_library_gait(params, name: str, spec: GaitSpec, starts, start_names,
     return gait
 
 
-
-
 def design_transition(params, lib: GaitLibrary, src: str, dst: str, say,
                       maxiter: int = TRANSITION_MAXITER,
                       tol_factor: float = 1.0) -> TransitionParams:
