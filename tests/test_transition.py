@@ -37,6 +37,7 @@ def test_every_library_xi_meets_every_constraint_and_its_torque_bound(params, li
             assert v > 0, (a, b, name, v)
         assert ts.step.impacted and ts.step.fall is None, (a, b)
         assert tr.feasible and tr.info["converged"] is True, (a, b)
+        assert np.isfinite(tr.info["torque_bound"]), (a, b)     # all within the envelope
 
 
 def test_transition_converges_to_gait1_within_physical_limits(runs, params):
