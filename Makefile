@@ -30,7 +30,10 @@ $(STAMP_VENV): requirements.txt tools/fix_ros_cmake_paths.py ros_ws/src/biped_co
 		-e ros_ws/src/biped_core -e ros_ws/src/biped_bringup
 	@touch $@
 
+# A file removed from the sources leaves a dangling link in build/ that colcon will not
+# copy: such links are dropped first.
 $(STAMP_WS): $(STAMP_VENV) $(WS_SOURCES)
+	@if [ -d ros_ws/build ]; then find ros_ws/build -xtype l -delete; fi
 	$(ENV) cd ros_ws && colcon --log-base log build --symlink-install \
 		--base-paths src $(addprefix ../,$(NODE_PKGS)) \
 		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(VENV)/bin/python -DBUILD_TESTING=OFF \

@@ -41,7 +41,7 @@ def test_the_study_walks_every_plant_and_reports_why_a_walk_failed(study):
     assert list(data) == ["gait1, 0.03 rad/s, adaptive", "transition gait2 -> gait1",
                           "mujoco orbits"]
     orbits = data.pop("mujoco orbits")
-    assert orbits["gait1"] is not None and orbits["gait2"] is None
+    assert orbits["gait1"] is not None and orbits["gait2"] is not None
     assert all(r < 1 for k, r in orbits["gait1"]["spectral_radius"].items() if k != "none")
     for walk, rows in data.items():
         assert list(rows) == ["rigid", "mujoco-pinned", "mujoco, rigid gains",
@@ -52,8 +52,9 @@ def test_the_study_walks_every_plant_and_reports_why_a_walk_failed(study):
             assert r["verdict"].startswith(("fell", "broke")) == bool(bad)
         assert rows["mujoco-pinned"]["steps_to_converge"] == rows["rigid"]["steps_to_converge"]
         assert rows["rigid"]["orbit_offset"] == 0.0
-    own = data["gait1, 0.03 rad/s, adaptive"]["mujoco, own gains"]
-    assert own["steps_to_converge"] is not None and own["gains_of"] == "mujoco"
+    for walk in data:                   # both walks converge on MuJoCo's own gains
+        own = data[walk]["mujoco, own gains"]
+        assert own["steps_to_converge"] is not None and own["gains_of"] == "mujoco", walk
 
 
 def test_the_readme_table_is_what_the_study_computes(study):

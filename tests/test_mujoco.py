@@ -116,16 +116,28 @@ def test_contact_engine_walks_the_papers_experiment_on_its_own_gains(tmp_path):
 
 
 def test_the_library_carries_the_contact_engines_orbits_where_they_exist(library, params):
-    """gait 1 and L17 have an orbit on MuJoCo's contact; gait 2 has none (its stance foot's
-    contact drops before touchdown where its continuation from gait 1 ends, and its walk
-    under K1 scuffs the swing foot: the README's engine study)."""
+    """gait 1, gait 2 and L17 have an orbit on MuJoCo's contact, each stabilized by K1 and
+    K2 on the engine's own linearization (the README's engine study: gait 2's K3 and K4
+    are not)."""
     rate = params.control.control_rate
-    for name in ("gait1", "L17"):
+    for name in ("gait1", "gait2", "L17"):
         e = library.gait(name).engine_entry("mujoco", rate)
         assert e is not None and e["residual"] < 1e-9 and len(e["carry"]) == 4
         assert set(e["gains"]) == {"K1", "K2", "K3", "K4"}
-        assert all(abs(complex(*ev[0])) < 1 for ev in e["closed_loop_eigenvalues"].values())
-    assert library.gait("gait2").engine_entry("mujoco", rate) is None
+        closed = e["closed_loop_eigenvalues"]
+        assert all(abs(complex(*closed[k][0])) < 1 for k in ("K1", "K2")), name
+
+
+def test_a_walk_from_a_gaits_reference_starts_on_the_engines_orbit(library, params):
+    """A walk that starts at the reference of a gait the library holds a MuJoCo orbit of
+    starts with that orbit's carry: gait 2 unperturbed stays on its orbit (without the carry
+    its first step lands 0.19 away, and it falls within 8 steps)."""
+    from biped_core.experiments import perturbation_experiment
+    from biped_core.plants import conditions
+    s, res = perturbation_experiment(params, library, "gait2", 0.0, "K1", 3, mode="sampled",
+                                     cond=conditions(params, engine="mujoco"))
+    assert s["fell"] is None and s["physically_valid"]
+    assert max(s["step_change_per_step"]) < 1e-8, s["step_change_per_step"]
 
 
 def test_a_step_from_a_reset_with_the_carry_repeats_the_walks_step(library, params):

@@ -3,7 +3,6 @@ the free-running simulator (the nodes as separate processes)."""
 from __future__ import annotations
 
 import json
-import subprocess
 
 import numpy as np
 import pytest
@@ -41,26 +40,21 @@ def test_the_pinned_engine_walks_the_demo_as_the_rigid_one(demo_runs, tmp_path, 
     assert plant and plant[-1].engine == "mujoco-pinned"
 
 
-def test_the_demo_on_mujocos_contact_ends_with_an_honest_status(tmp_path, params):
+def test_the_demo_walks_its_transition_on_mujocos_contact(tmp_path, params):
+    """The demo over ROS on MuJoCo's contact: gait 2 from its own MuJoCo orbit, the
+    transition to gait 1 after step 5, every step valid by MuJoCo's contact forces."""
     out = tmp_path / "mujoco"
     proc = rosutil.launch(out, extra=("--engine", "mujoco", "--report"), timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     run = json.loads((out / "run.json").read_text())
     summary = json.loads((out / "report" / "summary.json").read_text())
     assert summary["plant"]["engine"] == "mujoco"
-    ok = run["status"] == "STEP_LIMIT" and run["physically_valid"] and summary["physically_valid"]
-    assert proc.returncode == (0 if ok else 1), proc.stdout + proc.stderr
-    if ok:
-        rows = step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))
-        assert rows[5]["mode"] == "transition" and rows[-1]["gait"] == "gait1"
-    else:
-        assert "biped-ros: the run" in proc.stderr
-        # biped report of the log says how the run ended, in one line, not only in JSON.
-        rep = subprocess.run(["biped", "report", str(out / "run.mcap"), "--out",
-                              str(tmp_path / "rep")], capture_output=True, text=True,
-                             timeout=300)
-        said = rep.stdout + rep.stderr
-        assert any(f in said for f in ("the run FELL", "the run broke a physical constraint",
-                                       f"the run ended {run['status']}")), said
+    assert run["status"] == "STEP_LIMIT" and run["physically_valid"]
+    assert summary["physically_valid"]
+    rows = step_table(read_log(out / "run.mcap"), PhysicalLimits.from_params(params))
+    assert [r["gait"] for r in rows[:5]] == ["gait2"] * 5
+    assert rows[5]["mode"] == "transition" and rows[-1]["gait"] == "gait1"
+    assert all(not r["violations"] for r in rows), [r["violations"] for r in rows]
     assert "Traceback" not in proc.stderr + "".join(
         p.read_text() for p in (out / "logs").glob("*.log"))
 

@@ -95,8 +95,9 @@ class SimNode(Node):
         self.autostart_timer = None
         if p.autostart:                 # once the other nodes are there, however late
             perturb = list(p.velocity_perturbation)
-            x0 = self.initial_state(p.gait, perturb if any(perturb) else [], [])
-            self.autostart_timer = self.create_timer(0.05, lambda: self.start_when_matched(x0))
+            start = self.initial_state(p.gait, perturb if any(perturb) else [], [])
+            self.autostart_timer = self.create_timer(0.05,
+                                                     lambda: self.start_when_matched(start))
 
     def wait_loop(self) -> WaitLoop:
         self.loop = WaitLoop(self.lockstep_node, self) if self.p.lockstep else \
@@ -109,9 +110,12 @@ class SimNode(Node):
         return StepSettings.from_params(self.params, self.library.gait(gait).step_duration,
                                         mode=SimMode.SAMPLED, control_rate=self.rate)
 
-    def initial_state(self, gait: str, perturbation, state) -> np.ndarray:
-        return initial_state(self.references[self.library.gait(gait).name], perturbation,
-                             state)
+    def initial_state(self, gait: str, perturbation, state) -> tuple:
+        """(x0, carry) of a run: a given state (the engine's default carry), or the gait's
+        reference on this engine, perturbed, with its orbit's carry (``Gait.engine_carry``)."""
+        g = self.library.gait(gait)
+        carry = None if len(state) else g.engine_carry(self.spec.engine, self.rate)
+        return initial_state(self.references[g.name], perturbation, state), carry
 
     def status(self, code: int, reason: str = "", step: int | None = None,
                ended: bool = False) -> None:
@@ -146,15 +150,16 @@ class SimNode(Node):
         return self.out.readers_matched(max(1, self.p.readers)) and \
             bool(self.sub_torque.get_publisher_count())
 
-    def start_when_matched(self, x0: np.ndarray) -> None:
+    def start_when_matched(self, start: tuple) -> None:
         if self.partners_matched():
-            self.start(self.p.gait, x0)
+            self.start(self.p.gait, *start)
 
-    def start(self, gait: str, x0: np.ndarray) -> None:
+    def start(self, gait: str, x0: np.ndarray, carry: np.ndarray | None) -> None:
         if self.autostart_timer is not None:    # a reset before the autostart replaces it
             self.autostart_timer.cancel()
             self.autostart_timer = None
         self.plant.configure(self.settings_for(gait))
+        self.plant.start_carry = carry
         impact = self.plant.reset(x0)
         self.run_id = new_run_id(self.own_runs)
         self.own_runs.add(self.run_id)
@@ -315,10 +320,11 @@ class SimNode(Node):
     def on_reset(self, req, resp):
         try:
             self.library.gait(req.gait)
-            x0 = self.initial_state(req.gait, list(req.velocity_perturbation), list(req.state))
+            start = self.initial_state(req.gait, list(req.velocity_perturbation),
+                                       list(req.state))
             self.paused_impact = None        # DDS matches within match_timeout, or the run
             wait_until(self.partners_matched, self.p.match_timeout)   # starts regardless
-            self.start(req.gait, x0)
+            self.start(req.gait, *start)
         except BipedError as exc:
             resp.success, resp.message = False, str(exc)
             return resp

@@ -78,8 +78,7 @@ def engine_step(params, spec: PlantSpec, x_desired: np.ndarray, z: np.ndarray,
     z = (x^-, the engine's carry) to the next z."""
     sim = simulator(params, spec)
     plant = sim.plant(settings)
-    plant.start_carry = z[NX:] if len(z) > NX else None
-    x_plus = sim.start(z[:NX], settings).x_plus
+    x_plus = sim.start(z[:NX], settings, z[NX:] if len(z) > NX else None).x_plus
     rec, _ = sim.walk_step(x_plus, lambda x: event_output(x, x_desired, beta), settings)
     if not rec.impacted:
         raise MapUndefined(f"the engine's step does not reach the ground: {rec.fall}")

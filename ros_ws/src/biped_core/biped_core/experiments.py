@@ -109,6 +109,18 @@ def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, 
     return sim, settings, sup
 
 
+def orbit_carry(lib: GaitLibrary, cond: Conditions | None, gait: str,
+                settings: StepSettings) -> np.ndarray | None:
+    """What a walk that starts on ``gait``'s reference holds beyond x (the trailing foot's
+    motion at touchdown): its engine orbit's (``Gait.engine_carry``) in the sampled mode
+    where the library holds one, else None (the engine's default: that foot at rest). On
+    MuJoCo's contact, gait 2's orbit started without it lies 0.19 from it after one step."""
+    if settings.mode != SimMode.SAMPLED:
+        return None
+    return lib.gait(gait).engine_carry((cond or Conditions()).plant.engine,
+                                       settings.control_rate)
+
+
 def conditions_summary(params, lib: GaitLibrary, cond: Conditions | None, mode,
                        gait: str) -> dict:
     """The plant, noise and gains of a walk, for its JSON summary (nothing on the design
@@ -126,12 +138,15 @@ def perturbation_experiment(params, lib: GaitLibrary, name: str, velocity: float
                             tol: float = 1e-9, x0: np.ndarray | None = None,
                             stop_on_violation: bool = False,
                             cond: Conditions | None = None) -> tuple[dict, WalkResult]:
-    """Section 4: start at x_ref + perturbation (or at x0), walk ``steps`` steps."""
+    """Section 4: start at x_ref + perturbation (with the engine orbit's carry, where the
+    reference is one: ``orbit_carry``), or at x0 (the engine's default carry), walk
+    ``steps`` steps."""
     sim, settings, sup = walk_setup(params, lib, name, policy, mode, tol, record_dt, cond)
+    carry = orbit_carry(lib, cond, name, settings) if x0 is None else None
     x0 = perturbed_state(sup.reference(name), velocity, perturb_all) if x0 is None else x0
     limits = sim.spec.limits(params)
     result = walk(sim, sup, x0, steps, settings,
-                  stop_on_violation=limits if stop_on_violation else None)
+                  stop_on_violation=limits if stop_on_violation else None, carry=carry)
     summary = walk_summary(result, sup, params, limits=limits)
     summary.update({"gait": name, "policy": policy, "perturb_velocity": velocity,
                     "perturb_all": perturb_all, "mode": mode,
@@ -167,7 +182,8 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     limits = sim.spec.limits(params)
     result = walk(sim, sup, sup.reference(source), steps_before + steps_after, settings,
                   requests={steps_before: (target, baseline is None, baseline or "direct")},
-                  stop_on_violation=limits if stop_on_violation else None)
+                  stop_on_violation=limits if stop_on_violation else None,
+                  carry=orbit_carry(lib, cond, source, settings))
     tgt_ref = sup.reference(target)
     k0 = steps_before                               # the request comes after step k0
     after, plans_after = result.steps[k0:], result.plans[k0:]

@@ -192,11 +192,16 @@ class Simulator:
         self._plant.configure(settings)
         return self._plant
 
-    def start(self, x_minus0: np.ndarray, settings: StepSettings) -> ImpactResult:
+    def start(self, x_minus0: np.ndarray, settings: StepSettings,
+              carry: np.ndarray | None = None) -> ImpactResult:
         """Start a walk from the pre-impact state x^-_0: the impact that begins step 1 (its
-        ``x_plus``: the state step 1 starts from)."""
+        ``x_plus``: the state step 1 starts from). ``carry``: what the engine's state holds
+        beyond x^-_0 (``TickPlant.start_carry``; None: the engine's own default)."""
         if settings.mode == SimMode.SAMPLED:
-            return self.plant(settings).reset(x_minus0)
+            plant = self.plant(settings)
+            if carry is not None:
+                plant.start_carry = carry
+            return plant.reset(x_minus0)
         self.require_continuous()
         return self.model.impact(as_state(x_minus0, "initial state"))
 

@@ -60,6 +60,13 @@ class Gait:
         e = self.engines.get(str(engine))
         return e if e and abs(e["control_rate"] - control_rate) < 1e-9 else None
 
+    def engine_carry(self, engine: str, control_rate: float) -> np.ndarray | None:
+        """What the engine's state holds on its own orbit beyond x* (its ``carry``: the
+        trailing foot's motion at touchdown), where the library holds the orbit: a walk that
+        starts on the orbit starts with it."""
+        e = self.engine_entry(engine, control_rate)
+        return None if e is None or e.get("carry") is None else np.asarray(e["carry"], float)
+
 
 @dataclass
 class TransitionParams:

@@ -146,8 +146,7 @@ def settle_with_feedback(params, spec: PlantSpec, gait: Gait, settings: StepSett
     plant = sim.plant(settings)
     K1 = gait.gains["K1"]
     ref = np.asarray(start[:NX], float)
-    plant.start_carry = start[NX:] if len(start) > NX else None
-    sim.start(ref, settings)
+    sim.start(ref, settings, start[NX:] if len(start) > NX else None)
     prev, beta = ref, np.zeros(NU)
     for k in range(1, SETTLE_STEPS + 1):
         rec, _ = sim.walk_step(plant.x, lambda x, b=beta: event_output(x, gait.x_star, b),

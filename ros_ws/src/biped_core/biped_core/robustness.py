@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .experiments import walk_setup
+from .experiments import orbit_carry, walk_setup
 from .library import GaitLibrary
 from .model import NX
 from .modes import SimMode
@@ -38,7 +38,8 @@ def start_task(task) -> dict:
     policy, steps, x0, mode, conditions)."""
     params, lib, gait, policy, steps, x0, mode, cond = task
     sim, settings, sup = walk_setup(params, lib, gait, policy, mode, WALK_TOL, None, cond)
-    res = walk(sim, sup, x0, steps, settings, stop_when_converged=True)
+    res = walk(sim, sup, x0, steps, settings, stop_when_converged=True,
+               carry=orbit_carry(lib, cond, gait, settings))
     conv = converged_at(res.settle_values(sup.convergence, sup.reference),
                         sup.convergence_tol, sup.convergence)
     first = res.verdict(sim.spec.limits(params)).first

@@ -91,7 +91,8 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
          settings: StepSettings, requests: dict[int, tuple] | None = None,
          stop_when_converged: bool = False,
          stop_on_violation: C.PhysicalLimits | None = None,
-         first: tuple[int, StepSettings] | None = None) -> WalkResult:
+         first: tuple[int, StepSettings] | None = None,
+         carry: np.ndarray | None = None) -> WalkResult:
     """Walk up to ``steps`` steps from the pre-impact state x0 (step 1 starts at Delta(x0)):
     the composition of eq. (17), of each step's map P_{n_k} (eq. 21).
 
@@ -99,10 +100,13 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
     ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends
     it. With ``stop_on_violation`` (the limits to judge by), the walk ends with the first
     step that breaks a physical constraint. ``first`` = (n, settings): the first n steps
-    are integrated with these settings instead (a denser record, say).
+    are integrated with these settings instead (a denser record, say). ``carry``: the
+    engine's state beyond x0 (``Simulator.start``; a walk on an engine's orbit starts with
+    the orbit's, ``experiments.orbit_carry``).
     """
     x = as_state(x0_minus, "initial state", NX)
-    x_plus = sim.start(x, first[1] if first is not None and first[0] > 0 else settings).x_plus
+    x_plus = sim.start(x, first[1] if first is not None and first[0] > 0 else settings,
+                       carry).x_plus
     records: list[StepRecord] = []
     plans: list[StepPlan] = []
     fell = None

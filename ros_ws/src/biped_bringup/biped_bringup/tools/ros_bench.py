@@ -17,17 +17,13 @@ from biped_bringup.timing import PARTS
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
-def scenario_file(name: str = "demo_scenario.yaml") -> Path:
-    """A scenario of the bring-up package's config folder (the source tree's, or the
-    installed share folder's)."""
+def demo_scenario() -> Path:
+    """The demo's scenario (the source tree's, or the installed share folder's)."""
+    name = "demo_scenario.yaml"
     if (CONFIG / name).is_file():
         return CONFIG / name
     from ament_index_python.packages import get_package_share_directory
     return Path(get_package_share_directory("biped_bringup")) / "config" / name
-
-
-def demo_scenario() -> Path:
-    return scenario_file()
 
 
 def launch_stats(scenario: Path, *extra: str) -> dict:
@@ -47,12 +43,11 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
 
 def ros_bench(runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
-    machine is shared), the tick's split, the floor and the ratio, and the demo on MuJoCo's
-    contact engine (one run of the transition L17 -> gait 1, ``mujoco_scenario.yaml``: the
-    demo's gait 2 has no orbit there)."""
+    machine is shared), the tick's split, the floor and the ratio, and one run of the demo
+    on MuJoCo's contact engine."""
     from biped_bringup.tools.domains import claim
     stats = [launch_stats(demo_scenario()) for _ in range(runs)]
-    mj = launch_stats(scenario_file("mujoco_scenario.yaml"), "--engine", "mujoco")
+    mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     lock = claim(None)                  # the floor's two processes, on a domain of their own
     try:
         floor = roundtrip_floor(lock.domain)

@@ -74,8 +74,10 @@ mujoco:
   condim: 4                   # normal, two tangential and the torsional direction
   torsional_friction: 0.05    # [m] a foot on the ground does not spin about the normal
   rolling_friction: 1.0e-4    # [m]
-  impratio: 10                # friction constraints 10x stiffer than normal ones: a stance foot
-                              # held by friction creeps less
+  impratio: 1                 # friction as soft as the normal contact (MuJoCo's default). At 10,
+                              # a loaded stance foot near gait 2 creeps out of the ground (its
+                              # penetration 4.5 um -> 0.05 um over a step's last 30 ms at 54 N)
+                              # and loses contact before touchdown: gait 2 then has no orbit
   touchdown_depth: 1.0e-9     # [m] touchdown is located where the swing sphere is this far inside
                               # the ground: at exactly zero distance MuJoCo makes no contact
   max_slip: 0.005             # [m] the stance foot's contact point slides at most this over a step
