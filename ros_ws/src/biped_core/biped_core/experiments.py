@@ -113,7 +113,7 @@ def orbit_carry(lib: GaitLibrary, cond: Conditions | None, gait: str,
                 settings: StepSettings) -> np.ndarray | None:
     """What a walk that starts on ``gait``'s reference holds beyond x (the trailing foot's
     motion at touchdown): its engine orbit's (``Gait.engine_carry``) in the sampled mode
-    where the library holds one, else None (the engine's default: that foot at rest). On
+    where the library holds one, else None (the engine's default: that foot pinned). On
     MuJoCo's contact, gait 2's orbit started without it lies 0.19 from it after one step."""
     if settings.mode != SimMode.SAMPLED:
         return None
