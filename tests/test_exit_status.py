@@ -67,6 +67,21 @@ def test_biped_ros_goal_not_reached_is_1(tmp_path):
     assert no_leftover_processes() == []
 
 
+def test_biped_ros_a_run_that_falls_is_1_and_its_report_says_so(tmp_path):
+    """A walk that falls (gait 2 from 2 rad/s on each joint rate: step 1 stalls) ends
+    biped-ros with 1 and one line naming the fall; `biped report` of its log says it too."""
+    out = tmp_path / "run"
+    proc = run(["biped-ros", "launch", "--out", str(out), "--scenario",
+                scenario(tmp_path, "gait: gait2\nsteps: 3\n"
+                                   "perturbation: [2.0, -2.0, 2.0, -2.0, 2.0, -2.0]\n")])
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert last_line(proc.stderr).startswith("biped-ros: the run failed: FALLEN"), proc.stderr
+    rep = run(["biped", "report", str(out / "run.mcap"), "--out", str(tmp_path / "rep")])
+    said = rep.stdout + rep.stderr
+    assert "the run FELL: step 1" in said and "Traceback" not in said, said
+    assert no_leftover_processes() == []
+
+
 def _interrupt(args, ready: str | None, tmp_path, env=None) -> tuple[int, str]:
     """Start ``args``, SIGINT it once its output shows ``ready`` (None: after 3 s; a node
     stops with 0 whenever the signal comes, even while it imports)."""
