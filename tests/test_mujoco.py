@@ -154,8 +154,7 @@ def test_a_step_from_a_reset_with_the_carry_repeats_the_walks_step(library, para
         return event_output(x, g.x_star, np.zeros(NU))
     walk = Simulator.from_params(params, spec)
     plant = walk.plant(settings)
-    plant.start_carry = np.asarray(e["carry"])
-    x_plus = walk.start(e["fixed_point"], settings).x_plus
+    x_plus = walk.start(e["fixed_point"], settings, np.asarray(e["carry"])).x_plus
     ends = []
     for _ in range(2):
         rec, _ = walk.walk_step(x_plus, output, settings)
@@ -164,8 +163,8 @@ def test_a_step_from_a_reset_with_the_carry_repeats_the_walks_step(library, para
     assert np.linalg.norm(ends[0][0] - e["fixed_point"]) < 1e-9      # the orbit: a fixed point
     for carry, bound in ((ends[0][1], 1e-9), (None, None)):
         fresh = Simulator.from_params(params, spec)
-        fresh.plant(settings).start_carry = carry
-        rec, _ = fresh.walk_step(fresh.start(ends[0][0], settings).x_plus, output, settings)
+        rec, _ = fresh.walk_step(fresh.start(ends[0][0], settings, carry).x_plus, output,
+                                 settings)
         gap = np.linalg.norm(rec.x_minus - ends[1][0])
         if bound is not None:
             assert gap < bound, gap
