@@ -29,13 +29,17 @@ class PlantTopics:
         self.markers = M.RobotMarkers(T.publisher(node, T.MARKERS), model, max(1, footprints))
         self.every = (clock_every, joints_every, markers_every)
         self.published_at = time.monotonic()      # when the last state went out
+        self.after_start = True                   # ... and it was its step's first tick
 
     def tick(self, plant, run_id: int, tick: int, u: np.ndarray, timing) -> None:
         """The state of the plant's current tick, and what goes with it at this tick."""
         from rosgraph_msgs.msg import Clock
         msg = self.state_msg
         T.fill_state(msg, plant, run_id)
-        self.published_at = time.monotonic()
+        now = time.monotonic()
+        if not (msg.step_start or self.after_start):   # a step's first tick waits for its plan
+            timing.period.add(now - self.published_at)
+        self.published_at, self.after_start = now, msg.step_start
         self.state.publish(msg)
         clock_every, joints_every, markers_every = self.every
         if tick % clock_every == 0 or msg.step_start:

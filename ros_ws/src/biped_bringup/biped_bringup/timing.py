@@ -32,6 +32,9 @@ class Stats:
     def median(self) -> float:
         return float(np.median(self.samples)) if self.samples else float("nan")
 
+    def percentile(self, q: float) -> float:
+        return float(np.percentile(self.samples, q)) if self.samples else float("nan")
+
     def max(self) -> float:
         return float(np.max(self.samples)) if self.samples else float("nan")
 
@@ -44,6 +47,8 @@ class RunTiming:
         self.sim_start = sim_start
         self.round_trip = Stats()         # state published -> its torque received [s]
         self.tick = Stats()               # the simulator's work of one tick [s]
+        self.period = Stats()             # one state's publication to the next's, within a
+                                          # step (neither one its step's first tick) [s]
         self.parts = {p: Stats() for p in PARTS}
         self.markers = Stats()            # one /biped/markers message built and published
         self.ticks = 0
@@ -69,8 +74,10 @@ class RunTiming:
         return {"mode": mode, "ticks": self.ticks, "sim_seconds": sim_time - self.sim_start,
                 "wall_seconds": wall, "real_time_factor": (sim_time - self.sim_start) / wall,
                 "tick_round_trip_us_median": 1e6 * self.round_trip.median(),
+                "tick_round_trip_us_p90": 1e6 * self.round_trip.percentile(90),
+                "tick_round_trip_us_p99": 1e6 * self.round_trip.percentile(99),
                 "tick_work_us_median": 1e6 * self.tick.median(),
-                "ros_tick_us": 1e6 * (self.round_trip.median() + self.tick.median()),
+                "ros_tick_us": 1e6 * self.period.median(),
                 **parts, "markers_publish_us_median": 1e6 * self.markers.median(),
                 "markers_every_ticks": markers_every, "deadline_misses": self.misses,
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),

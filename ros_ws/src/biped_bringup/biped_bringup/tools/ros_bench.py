@@ -43,22 +43,29 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
 
 def ros_bench(runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
-    machine is shared), the tick's split, the floor and the ratio, and one run of the demo
-    on MuJoCo's contact engine."""
+    machine is shared), the tick's split, and the tick over a floor measured just before
+    each run (the floor itself moves by up to 2x within minutes here); and one run of the
+    demo on MuJoCo's contact engine."""
     from biped_bringup.tools.domains import claim
-    stats = [launch_stats(demo_scenario()) for _ in range(runs)]
+    stats, floors = [], []
+    for _ in range(runs):
+        lock = claim(None)              # the floor's two processes, on a domain of their own
+        try:
+            floors.append(roundtrip_floor(lock.domain))
+        finally:
+            lock.release()
+        stats.append(launch_stats(demo_scenario()))
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
-    lock = claim(None)                  # the floor's two processes, on a domain of their own
-    try:
-        floor = roundtrip_floor(lock.domain)
-    finally:
-        lock.release()
+    ratios = [st["ros_tick_us"] / f for st, f in zip(stats, floors)]
 
     def median(key: str) -> float:
         return statistics.median(st[key] for st in stats)
     return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
-            "ros_roundtrip_floor_us": floor, "ros_tick_over_floor": median("ros_tick_us") / floor,
+            "ros_roundtrip_floor_us": statistics.median(floors),
+            "ros_tick_over_floor": statistics.median(ratios),
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in stats],
+            "ros_tick_us_runs": [st["ros_tick_us"] for st in stats],
+            "ros_roundtrip_floor_us_runs": floors, "ros_tick_over_floor_runs": ratios,
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
