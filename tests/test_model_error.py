@@ -126,6 +126,50 @@ def test_a_torque_delay_and_saturation_act_in_the_plant_and_are_counted(params, 
         PlantSpec(delay_ticks=-1)
 
 
+def test_the_free_running_drives_act_as_the_free_running_ros_loop():
+    """A step's first command at once; then the previous tick's (a one-tick computation
+    delay); at a miss the one before; re-armed at each impact; seeded misses, counted."""
+    from biped_core.actuators import Actuators
+    u = [np.full(NU, float(k)) for k in range(2000)]
+    on_time = Actuators(free_running=0.0)
+    assert [on_time.apply(c)[0] for c in u[:4]] == [0.0, 0.0, 1.0, 2.0]
+    on_time.switch_stance(0, 1)                      # the clock waits for the new step's first
+    assert [on_time.apply(c)[0] for c in u[10:13]] == [10.0, 10.0, 11.0]
+    late = Actuators(free_running=0.2, seed=3)
+    got = [late.apply(c)[0] for c in u]
+    assert got[:2] == [0.0, 0.0]
+    lag = [k - g for k, g in enumerate(got)][2:]
+    assert set(lag) == {1, 2} and lag.count(2) == late.missed
+    assert abs(late.missed / len(lag) - 0.2) < 0.03
+    late.restart()
+    assert [late.apply(c)[0] for c in u] == got        # the same seed, the same misses
+    with pytest.raises(InputError, match="delay of their own"):
+        PlantSpec(delay_ticks=1, free_running=0.1)
+    with pytest.raises(InputError, match=r"\[0, 1\)"):
+        PlantSpec(free_running=1.0)
+
+
+def test_a_walk_on_the_free_running_drives_settles_on_an_orbit_of_its_own(params, library):
+    """Without misses a walk converges to the orbit of its one-tick delay (not the one of
+    --delay-ticks 1, whose first tick of a step holds the last step's torque); with misses
+    it is judged settled by the settle tolerance, as the free-running ROS loop is."""
+    walk = {}
+    for name, spec in (("on_time", PlantSpec(free_running=0.0)),
+                       ("delay", PlantSpec(delay_ticks=1)),
+                       ("misses", PlantSpec(free_running=0.05))):
+        walk[name] = perturbation_experiment(params, library, "gait1", 0.03, "adaptive", 12,
+                                             mode=SimMode.SAMPLED, cond=Conditions(spec))[0]
+    assert walk["on_time"]["convergence"] == "step-to-step"
+    assert walk["on_time"]["error_per_step"] != walk["delay"]["error_per_step"]
+    assert walk["on_time"]["steps_to_converge"] is not None
+    assert walk["on_time"]["physically_valid"] and walk["misses"]["physically_valid"]
+    assert walk["on_time"]["convergence_tol"] == params.feedback.convergence_tol
+    assert walk["misses"]["convergence_tol"] == params.feedback.settle_tol
+    assert walk["misses"]["error_per_step"] != walk["on_time"]["error_per_step"]
+    assert Conditions(PlantSpec(free_running=0.05)).stochastic
+    assert not Conditions(PlantSpec(free_running=0.0)).stochastic
+
+
 def test_a_sweep_over_model_error_maps_every_policy(params, library, tmp_path):
     axes = ME.parse_axes(["m3=-0.02:0.02:3"])
     data = ME.sweep(params, library, "gait1", ["K1", "adaptive"], axes, samples=2, steps=30)

@@ -13,12 +13,25 @@ import numpy as np
 class Actuators:
     """The torque the joints get for a command: the command of ``delay_ticks`` ticks ago
     (the first command of a run fills the line: a drive holds what it has), clipped to
-    +-``limit`` when ``saturate`` (each clipped tick counted)."""
+    +-``limit`` when ``saturate`` (each clipped tick counted).
 
-    def __init__(self, delay_ticks: int = 0, saturate: bool = False, limit: float = np.inf):
+    ``free_running`` (a probability p) is instead the drive of the free-running ROS
+    simulator: a step's first command acts at once (it arms the drives, the clock having
+    waited for it), and from then on each tick's torque is the previous tick's command (the
+    answer to the state published one tick before: a computation delay of one tick), or,
+    with probability p (a deadline miss, seeded by ``seed``, counted), the command before
+    that one."""
+
+    def __init__(self, delay_ticks: int = 0, saturate: bool = False, limit: float = np.inf,
+                 free_running: float | None = None, seed: int = 0):
         if delay_ticks < 0:
             raise ValueError("a torque delay is a number of ticks >= 0")
+        if free_running is not None and delay_ticks:
+            raise ValueError("the free-running drives have a delay of their own")
         self.delay_ticks = int(delay_ticks)
+        self.free_running, self.seed = free_running, int(seed)
+        self.missed = 0                         # deadline misses since the run began
+        self._rng = np.random.default_rng(self.seed)
         self.saturate = bool(saturate)
         self.limit = float(limit)
         self.saturated = 0                      # clipped ticks since the counter was read
@@ -26,18 +39,22 @@ class Actuators:
 
     @property
     def passthrough(self) -> bool:
-        return self.delay_ticks == 0 and not self.saturate
+        return self.delay_ticks == 0 and not self.saturate and self.free_running is None
 
     def restart(self) -> None:
         """A new run: no command in the line."""
         self._line.clear()
         self.saturated = 0
+        self.missed = 0
+        self._rng = np.random.default_rng(self.seed)
 
     def apply(self, u: np.ndarray) -> np.ndarray:
         """The torque the joints get this tick for the command ``u``."""
         if self.passthrough:
             return u
-        if self.delay_ticks:
+        if self.free_running is not None:
+            u = self._free_running(u)
+        elif self.delay_ticks:
             if not self._line:
                 self._line.extend([u] * self.delay_ticks)
             self._line.append(u)
@@ -47,10 +64,27 @@ class Actuators:
             u = np.clip(u, -self.limit, self.limit)
         return u
 
+    def _free_running(self, u: np.ndarray) -> np.ndarray:
+        line = self._line                       # the step's last two commands
+        if not line:
+            out = u                             # the step's first command, at once
+        elif len(line) == 1 or self._rng.random() >= self.free_running:
+            out = line[-1]                      # the answer to the previous tick's state
+        else:
+            out = line[-2]                      # it came late: the drives hold the older one
+            self.missed += 1
+        line.append(u)
+        if len(line) > 2:
+            line.popleft()
+        return out
+
     def switch_stance(self, old: int, new: int) -> None:
         """An impact: the commands still in the line act on the same physical joints, now
         in the new stance's convention (``model.relabel_torque``)."""
         from .model import relabel_torque
+        if self.free_running is not None:       # the clock waits for the step's first command
+            self._line.clear()
+            return
         self._line = deque(relabel_torque(u, old, new) for u in self._line)
 
     def take_saturated(self) -> int:

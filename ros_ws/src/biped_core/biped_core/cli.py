@@ -47,6 +47,11 @@ def _plant(p: argparse.ArgumentParser) -> None:
                    help="scale plant parameters by 1 + REL, e.g. m3=+0.10 L1=-0.05")
     g.add_argument("--delay-ticks", type=int, default=0, metavar="N",
                    help="the plant applies the torque command of N ticks ago (sampled mode)")
+    g.add_argument("--free-running", type=float, metavar="P",
+                   help="the free-running ROS loop's drives: each step's first command acts "
+                        "at once, then each tick's torque is the previous tick's command, or "
+                        "with probability P (a deadline miss, seeded by --noise-seed) the one "
+                        "before (sampled mode)")
     g.add_argument("--saturate", action="store_true",
                    help="the actuators clip each torque to limits.torque, counted per step "
                         "(sampled mode)")
@@ -54,7 +59,8 @@ def _plant(p: argparse.ArgumentParser) -> None:
                    metavar=("ANGLE", "RATE"),
                    help="sigma of the measurement noise on q [rad] and dq [rad/s] of what the "
                         "controller and the supervisor see (sampled mode)")
-    g.add_argument("--noise-seed", type=int, default=0, help="seed of the measurement noise")
+    g.add_argument("--noise-seed", type=int, default=0,
+                   help="seed of the measurement noise (and of --free-running's misses)")
     g.add_argument("--gains", choices=GAINS, default="own",
                    help="an engine's own gains from the library (own, the default, where it "
                         "holds them) or the design model's (rigid)")

@@ -105,7 +105,7 @@ def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, 
     sup = GaitSupervisor.from_params(params, walked, gait, policy,
                                      lib.references(settings.mode, rate, engine),
                                      convergence=Convergence.REFERENCE if known
-                                     else Convergence.STEP, noisy=cond.noise.active)
+                                     else Convergence.STEP, noisy=cond.stochastic)
     return sim, settings, sup
 
 

@@ -129,9 +129,10 @@ class Simulator:
     def require_continuous(self) -> None:
         """InputError unless the plant can be integrated in the continuous mode."""
         s = self.spec
-        if s.engine != "rigid" or s.delay_ticks or s.saturate or self.sensor.active:
-            raise InputError("the MuJoCo engines, a torque delay, saturation and measurement "
-                             "noise act at the control rate: use the sampled mode "
+        if s.sampled_only or self.sensor.active:
+            raise InputError("the MuJoCo engines, a torque delay, saturation, deadline misses "
+                             "and measurement noise act at the control rate: use the sampled "
+                             "mode "
                              "(--mode sampled)")
 
     def _continuous(self, x_plus, output, settings, ts, xs, loads) -> str:

@@ -93,14 +93,13 @@ def point_conditions(params, base: Conditions, point: dict[str, float]) -> Condi
                 values[key] = values.get(key, plant_value(params, key)) * (1.0 + v)
     kept = tuple((k, float(values[k])) for k in PLANT_KEYS if k in values
                  and float(values[k]) != plant_value(params, k))
-    spec = PlantSpec(spec.engine, kept, spec.delay_ticks, spec.saturate, spec.origin)
+    spec = replace(spec, values=kept)
     return Conditions(spec, noise, base.gains, step_to_step=True)
 
 
 def walk_mode(cond: Conditions, mode: SimMode | None) -> SimMode:
     """The mode a condition needs: sampled for what acts at the control rate."""
-    sampled = cond.plant.engine != "rigid" or cond.plant.delay_ticks or cond.plant.saturate \
-        or cond.noise.active
+    sampled = cond.plant.sampled_only or cond.noise.active
     return SimMode(mode) if mode is not None else (SimMode.SAMPLED if sampled
                                                    else SimMode.CONTINUOUS)
 

@@ -44,6 +44,8 @@ class PlantSpec:
     values: tuple[tuple[str, float], ...] = ()     # the plant's own (name, value), PLANT_KEYS
     delay_ticks: int = 0                           # the command of this many ticks ago acts
     saturate: bool = False                         # clip |u_i| to limits.torque, counted
+    free_running: float | None = None              # the free-running ROS loop's drives,
+    miss_seed: int = 0                             # a deadline missed with this chance
     origin: dict = field(default_factory=dict, compare=False, hash=False)  # how it was given
 
     def __post_init__(self):
@@ -51,13 +53,22 @@ class PlantSpec:
         if not (isinstance(self.delay_ticks, int) and 0 <= self.delay_ticks <= MAX_DELAY_TICKS):
             raise InputError(f"the torque delay must be an integer in [0, {MAX_DELAY_TICKS}] "
                              f"ticks, got {self.delay_ticks!r}")
+        if self.free_running is not None:
+            if not 0.0 <= float(self.free_running) < 1.0:
+                raise InputError(f"the free-running deadline-miss rate must lie in [0, 1), "
+                                 f"got {self.free_running!r}")
+            if self.delay_ticks:
+                raise InputError("the free-running drives have a delay of their own (one "
+                                 "tick): give no torque delay with them")
 
     @classmethod
     def from_options(cls, params: Params, engine=Engine.RIGID, plant_params=None,
                      model_error=None, delay_ticks: int = 0,
-                     saturate: bool = False) -> "PlantSpec":
+                     saturate: bool = False, free_running: float | None = None,
+                     miss_seed: int = 0) -> "PlantSpec":
         """A spec from a plant overlay file (``plant_params``: a robot.yaml overlay), relative
-        errors {name: rel} applied on top (``model_error``), a delay and saturation. Values
+        errors {name: rel} applied on top (``model_error``), a delay, saturation, and the
+        free-running loop's drives with their seeded deadline misses. Values
         equal to the design model's are dropped: such a plant is the design model."""
         values: dict[str, float] = {}
         if plant_params:
@@ -69,22 +80,30 @@ class PlantSpec:
                      if float(v) != plant_value(params, k))
         origin = {"plant_params": str(plant_params) if plant_params else None,
                   "model_error": dict(model_error or {})}
-        return cls(Engine(engine), kept, int(delay_ticks), bool(saturate), origin)
+        return cls(Engine(engine), kept, int(delay_ticks), bool(saturate),
+                   None if free_running is None else float(free_running), int(miss_seed),
+                   origin)
 
     @property
     def is_design_model(self) -> bool:
         """The plant is the design model itself: the rigid engine on the model's robot, with
         actuators that pass every command as it is."""
-        return self.engine == Engine.RIGID and not self.values and not self.delay_ticks \
-            and not self.saturate
+        return self.engine == Engine.RIGID and not self.values and not self.sampled_only
+
+    @property
+    def sampled_only(self) -> bool:
+        """The plant acts at the control rate (another engine, a delay, saturation, the
+        free-running drives): it is walked in the sampled mode only."""
+        return self.engine != Engine.RIGID or bool(self.delay_ticks) or self.saturate or \
+            self.free_running is not None
 
     @property
     def known_orbit(self) -> bool:
         """Whether the plant walks the design model's orbits (the library's references): the
         rigid engine on the model's dynamics (its friction may differ: it only judges) with
         no delay. Elsewhere a walk converges to an orbit of its own, if any."""
-        return self.engine == Engine.RIGID and not self.delay_ticks and \
-            all(k == "mu" for k, _ in self.values)
+        return self.engine == Engine.RIGID and not self.delay_ticks \
+            and self.free_running is None and all(k == "mu" for k, _ in self.values)
 
     def params(self, params: Params) -> Params:
         """The plant's own parameters: the design model's with the plant's values."""
@@ -102,7 +121,8 @@ class PlantSpec:
                 "parameters": {k: {"plant": own.get(k, plant_value(params, k)),
                                    "design": plant_value(params, k)} for k in PLANT_KEYS},
                 "differs": sorted(own), "torque_delay_ticks": self.delay_ticks,
-                "saturate": self.saturate, **{k: v for k, v in self.origin.items() if v}}
+                "saturate": self.saturate, "free_running_miss_rate": self.free_running,
+                "miss_seed": self.miss_seed, **{k: v for k, v in self.origin.items() if v}}
 
 
 def initial_state(x_ref: np.ndarray, perturbation=(), state=()) -> np.ndarray:
@@ -127,7 +147,8 @@ def make_plant(params: Params, spec: PlantSpec, settings: StepSettings,
     offline walks judge the records)."""
     own = spec.params(params)
     limits = spec.limits(params) if judge else None
-    actuators = Actuators(spec.delay_ticks, spec.saturate, params.limits.torque)
+    actuators = Actuators(spec.delay_ticks, spec.saturate, params.limits.torque,
+                          spec.free_running, spec.miss_seed)
     if spec.engine == Engine.RIGID:
         return Plant(BipedModel(own.robot), settings, limits, actuators)
     from .mujoco_contact import ContactPlant
@@ -167,6 +188,12 @@ class Conditions:
         return self.plant.is_design_model and not self.noise.active
 
     @property
+    def stochastic(self) -> bool:
+        """Its ticks are not deterministic (measurement noise, deadline misses): a walk is
+        judged settled by the step-to-step change to ``feedback.settle_tol``."""
+        return self.noise.active or bool(self.plant.free_running)
+
+    @property
     def known_orbit(self) -> bool:
         """A walk converges to the library's reference (else: the step-to-step change)."""
         return self.plant.known_orbit and not self.step_to_step
@@ -180,11 +207,12 @@ class Conditions:
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
                delay_ticks: int = 0, saturate: bool = False, noise=(0.0, 0.0),
-               noise_seed: int = 0, gains: str = "own") -> Conditions:
+               noise_seed: int = 0, gains: str = "own",
+               free_running: float | None = None) -> Conditions:
     """``Conditions`` from the options of a command (``--engine``, ``--plant-params``,
     ``--model-error NAME=REL ...``, ``--delay-ticks``, ``--saturate``, ``--noise ANGLE RATE``,
-    ``--noise-seed``, ``--gains``)."""
+    ``--noise-seed`` (which also seeds the misses), ``--gains``, ``--free-running``)."""
     from .params import parse_model_error
     spec = PlantSpec.from_options(params, engine, plant_params, parse_model_error(model_error),
-                                  delay_ticks, saturate)
+                                  delay_ticks, saturate, free_running, noise_seed)
     return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains)

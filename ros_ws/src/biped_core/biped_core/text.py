@@ -78,6 +78,9 @@ def plant_line(plant: dict, gains_of: str | None = None) -> str:
         parts.append(f"torque delay {plant['torque_delay_ticks']} ticks")
     if plant["saturate"]:
         parts.append("saturation")
+    if plant.get("free_running_miss_rate") is not None:
+        parts.append(f"free-running drives, deadline misses p = "
+                     f"{plant['free_running_miss_rate']:g} (seed {plant['miss_seed']})")
     noise = plant.get("noise") or {}
     if noise.get("angle") or noise.get("rate"):
         parts.append(f"noise sigma {noise['angle']:g} rad, {noise['rate']:g} rad/s "
