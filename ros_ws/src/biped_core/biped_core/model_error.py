@@ -25,7 +25,7 @@ from .model import NX
 from .modes import SimMode
 from .parallel import pmap
 from .params import PLANT_KEYS, plant_value
-from .plants import Conditions, PlantSpec
+from .plants import Conditions
 from .robustness import directions, start_task, tally
 
 GROUPS = {"leg_mass": ("m1", "m2"), "leg_length": ("L1", "L2")}
