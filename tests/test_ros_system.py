@@ -87,6 +87,33 @@ def test_lockstep_is_deterministic(demo_runs):
             (y.header.stamp.sec, y.header.stamp.nanosec)
 
 
+def test_the_loops_nodes_run_real_time_where_this_machine_permits_it(demo_runs, tmp_path):
+    """The simulator of the demo ran under SCHED_FIFO at the launcher's priority where a
+    process here may have it (else at normal priority, and the launcher says which nodes);
+    a node that asked for it and runs without it is named, the recorder never asks."""
+    import sys
+
+    from biped_bringup.tools.system import RT_PRIORITY, System
+    probe = subprocess.run([sys.executable, "-c", "import sys; from biped_core.processes "
+                            f"import realtime; sys.exit(0 if realtime({RT_PRIORITY}) else 1)"])
+    stats = json.loads((demo_runs[0] / "sim_stats.json").read_text())
+    assert stats["scheduling"] == (f"SCHED_FIFO {RT_PRIORITY}" if probe.returncode == 0
+                                   else "SCHED_OTHER")
+    system = System(tmp_path, 0, {})
+    system.procs = {name: subprocess.Popen(["sleep", "30"])
+                    for name in ("controller_node", "biped_recorder")}
+    try:
+        assert system.scheduling() == {"controller_node": "SCHED_OTHER",
+                                       "biped_recorder": "SCHED_OTHER"}
+        assert system.realtime_refused() == ["controller_node"]
+        system.rt_priority = 0
+        assert system.realtime_refused() == []
+    finally:
+        for proc in system.procs.values():
+            proc.kill()
+            proc.wait()
+
+
 def test_mcap_log_is_a_ros2_bag(demo_runs):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

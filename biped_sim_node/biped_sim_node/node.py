@@ -23,7 +23,7 @@ from __future__ import annotations
 import sys
 import time
 
-from biped_core.processes import not_sourced
+from biped_core.processes import not_sourced, scheduling
 
 try:
     import numpy as np
@@ -137,7 +137,8 @@ class SimNode(Node):
     def write_stats(self) -> None:
         if self.p.stats_file and self.timing.tick.n:
             error = self.timing.write(self.p.stats_file, self.plant.time, self.p.markers_every,
-                                      "lockstep" if self.p.lockstep else "free-running")
+                                      "lockstep" if self.p.lockstep else "free-running",
+                                      scheduling())
             if error:
                 print(f"biped_sim_node: {error}", file=sys.stderr)
 

@@ -68,10 +68,12 @@ class RunTiming:
         self._t = now
         return dt
 
-    def stats(self, sim_time: float, markers_every: int, mode: str) -> dict:
+    def stats(self, sim_time: float, markers_every: int, mode: str,
+              scheduling: str = "") -> dict:
         wall = time.monotonic() - self.wall_start
         parts = {f"tick_{p}_us_median": 1e6 * s.median() for p, s in self.parts.items()}
-        return {"mode": mode, "ticks": self.ticks, "sim_seconds": sim_time - self.sim_start,
+        return {"mode": mode, "scheduling": scheduling, "ticks": self.ticks,
+                "sim_seconds": sim_time - self.sim_start,
                 "wall_seconds": wall, "real_time_factor": (sim_time - self.sim_start) / wall,
                 "tick_round_trip_us_median": 1e6 * self.round_trip.median(),
                 "tick_round_trip_us_p90": 1e6 * self.round_trip.percentile(90),
@@ -83,11 +85,13 @@ class RunTiming:
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max()}
 
-    def write(self, path: str, sim_time: float, markers_every: int, mode: str) -> str | None:
-        """Write the statistics to ``path``; the error's text if that fails."""
+    def write(self, path: str, sim_time: float, markers_every: int, mode: str,
+              scheduling: str = "") -> str | None:
+        """Write the statistics to ``path`` (``scheduling``: how the simulator ran); the
+        error's text if that fails."""
         try:
             with open(path, "w") as f:
-                json.dump(self.stats(sim_time, markers_every, mode), f, indent=2)
+                json.dump(self.stats(sim_time, markers_every, mode, scheduling), f, indent=2)
         except OSError as exc:
             return f"cannot write {path}: {exc.strerror}"
         return None

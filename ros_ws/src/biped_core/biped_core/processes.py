@@ -120,6 +120,28 @@ def die_with_parent(parent: int) -> None:
         os._exit(0)
 
 
+def realtime(priority: int) -> bool:
+    """Put this process under the real-time scheduler (SCHED_FIFO at ``priority``; the
+    threads it starts from now on inherit it), where the system permits it (root,
+    CAP_SYS_NICE, or an rtprio limit: ``ulimit -r``); False where it does not."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        return False
+    return True
+
+
+def scheduling(pid: int = 0) -> str:
+    """How a process is scheduled: 'SCHED_FIFO <priority>' or 'SCHED_OTHER'."""
+    try:
+        policy = os.sched_getscheduler(pid)
+        prio = os.sched_getparam(pid).sched_priority
+    except OSError:
+        return "unknown"
+    return f"SCHED_FIFO {prio}" if policy == os.SCHED_FIFO else \
+        ("SCHED_RR {prio}" if policy == os.SCHED_RR else "SCHED_OTHER")
+
+
 def handles_stop(pid: int) -> bool:
     """Whether process ``pid`` handles SIGTERM itself yet (``SigCgt`` of /proc/PID/status):
     a program entered through ``run`` does from before its first import. A signal sent

@@ -148,7 +148,18 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _rt_priority(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 99:
+        raise argparse.ArgumentTypeError(f"expected a priority in 0..99, got {text!r}")
+    return n
+
+
 def _launch_options(p: argparse.ArgumentParser) -> None:
+    from biped_bringup.tools.system import RT_PRIORITY
     from biped_core.modes import Engine
     from biped_core.plants import GAINS
     p.add_argument("--scenario", help="scenario YAML (default: walk until Ctrl-C)")
@@ -161,6 +172,10 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                                      "(default: the shipped one)")
     p.add_argument("--params", help="robot parameter file of every node (default: the "
                                     "shipped robot.yaml)")
+    p.add_argument("--rt-priority", type=_rt_priority, default=RT_PRIORITY, metavar="N",
+                   help=f"run the simulator, the controller and the gait manager under the "
+                        f"real-time scheduler, SCHED_FIFO priority N (1-99; default "
+                        f"{RT_PRIORITY}; 0: normal scheduling), where the system permits it")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")

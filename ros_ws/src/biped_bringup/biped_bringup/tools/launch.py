@@ -182,13 +182,19 @@ def run(args) -> int:
     if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
         say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}",
             err=False)
-    system = System(out, domain, overrides, record=not args.no_record)
+    system = System(out, domain, overrides, record=not args.no_record,
+                    rt_priority=args.rt_priority)
     init_rclpy()
     client = Client("biped_launcher")
     result, failure, interrupted = None, None, False
     try:
         system.start()
         client.wait_ready(system)
+        refused = system.realtime_refused()
+        if refused:
+            say(f"biped-ros: real-time scheduling is not permitted here (SCHED_FIFO needs root, "
+                f"CAP_SYS_NICE or an rtprio limit, ulimit -r): {', '.join(refused)} run at "
+                f"normal priority", err=False)
         say("biped-ros: all nodes ready", err=False)
         if scenario is None:
             failure = walk_until_stopped(client, system, Scenario().gait)

@@ -10,6 +10,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from functools import partial
 from pathlib import Path
 
 from biped_bringup.timing import PARTS
@@ -73,6 +74,7 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_markers_us_per_tick": median("markers_publish_us_median")
             / stats[0]["markers_every_ticks"],
             "ros_ticks": stats[0]["ticks"],
+            "ros_scheduling": stats[0].get("scheduling", ""),
             "ros_lockstep_rtf_mujoco": mj["real_time_factor"],
             "ros_tick_us_mujoco": mj["ros_tick_us"]}
 
@@ -82,12 +84,17 @@ def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3) -> float:
     processes with the lockstep QoS (``pingpong``), the median of ``runs`` runs [us]."""
     from biped_bringup.tools.system import ros_env
     env = ros_env(domain)
+    from biped_bringup.tools.system import RT_PRIORITY
+    from biped_core.processes import realtime
+    rt = partial(realtime, RT_PRIORITY)     # scheduled as the launcher schedules the loop
     echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            preexec_fn=rt)
     try:
         out = [float(subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
                                      str(exchanges)], env=env, capture_output=True,
-                                    text=True, timeout=300, check=True).stdout)
+                                    text=True, timeout=300, check=True,
+                                    preexec_fn=rt).stdout)
                for _ in range(runs)]
     finally:
         echo.terminate()

@@ -28,7 +28,7 @@ from ament_index_python.packages import (
 from biped_bringup import topics as T
 from biped_bringup.nodeutil import STACK_FILE_ENV, STOP_DEADLINE
 from biped_core.errors import BipedError
-from biped_core.processes import await_handlers, die_with_parent
+from biped_core.processes import await_handlers, die_with_parent, realtime, scheduling
 from biped_interfaces.msg import SimStatus
 
 NODES = {  # name -> package (its lib/<package>/<name> and share/<package>/config/<name>.yaml)
@@ -42,12 +42,21 @@ HISTORY = 500           # the latest statuses and impacts a client keeps
 # machine with fewer cores than busy processes, its batches of 1 kHz messages otherwise
 # take the CPU from the simulator, the controller and the gait manager when they are due.
 RECORDER_NICE = 10
+# The other nodes (the 1 kHz loop and the gait manager, which the clock waits for at each
+# impact) run under the real-time scheduler, SCHED_FIFO at this priority, where the system
+# permits it, as a robot's control loop does: no process of normal priority (the recorder,
+# a build, a browser) then takes their core when a tick is due. Measured here (one-off,
+# 2026-12-18, two runs each): lockstep real-time factor 0.90-0.94 against 0.77-0.78,
+# free-running deadline misses 12-17 % of the ticks against 23-27 %.
+RT_PRIORITY = 20
 
 
-def _child_setup(parent: int, nice: int) -> None:
+def _child_setup(parent: int, nice: int, rt_priority: int) -> None:
     die_with_parent(parent)
     if nice:
         os.nice(nice)
+    if rt_priority:
+        realtime(rt_priority)             # where not permitted, the launcher says so
 
 
 def executable(package: str, name: str) -> Path:
@@ -96,6 +105,7 @@ class System:
     domain_id: int
     overrides: dict[str, dict] = field(default_factory=dict)
     record: bool = True
+    rt_priority: int = RT_PRIORITY      # SCHED_FIFO of the nodes but the recorder (0: none)
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
 
@@ -127,8 +137,20 @@ class System:
                                                     start_new_session=True,
                                                     preexec_fn=partial(
                                                         _child_setup, os.getpid(),
-                                                        RECORDER_NICE if name ==
-                                                        T.RECORDER_NODE else 0))
+                                                        *((RECORDER_NICE, 0) if name ==
+                                                          T.RECORDER_NODE else
+                                                          (0, self.rt_priority))))
+
+    def scheduling(self) -> dict[str, str]:
+        """How each running child is scheduled ('SCHED_FIFO 20', 'SCHED_OTHER')."""
+        return {n: scheduling(p.pid) for n, p in self.procs.items() if p.poll() is None}
+
+    def realtime_refused(self) -> list[str]:
+        """The nodes that asked for SCHED_FIFO and run without it (not permitted here)."""
+        if not self.rt_priority:
+            return []
+        return [n for n, s in self.scheduling().items()
+                if n != T.RECORDER_NODE and not s.startswith("SCHED_FIFO")]
 
     def dead(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
