@@ -3,16 +3,8 @@
 Lockstep (the default): the state of tick k (stamp t_k) is published, and [t_k, t_k + dt]
 is integrated once the TorqueCommand stamped t_k arrives (zero-order hold); a wall-clock
 timeout on that wait ends the run with LOCKSTEP_TIMEOUT. Free-running (``lockstep: false``):
-the plant runs on the wall clock as a robot does, on the latest torque it has received. The
-state of tick k is published when the wall clock reaches t_k, and [t_k, t_k + dt] is
-integrated at once, under the torque the drives hold then: the answer to the state of tick
-k - 1 if it came before t_k, otherwise an older one (each physical joint's), and that tick
-is a deadline miss, counted per step. An answer that comes in time therefore acts one tick
-after the state it answers, the computation delay of a sampled-data controller on a robot;
-the simulator's own work overlaps the controller's. At a run's start and at each impact the
-clock waits for the step's first torque (it arms the drives; the gait manager plans between
-the steps, as in lockstep), which acts over the step's first tick; that wait is measured
-(``impact_wait_ms``). Plant: ``biped_core.plants``.
+the plant runs on the wall clock, on the latest torque received (``free_running``). Plant:
+``biped_core.plants``.
 
 It knows nothing of controllers, gains or gaits beyond its messages: a reset names a gait for
 its initial state and step time; every message carries its run's ``run_id`` (another run's
@@ -44,7 +36,7 @@ try:
     from biped_core.errors import BipedError
     from biped_core.integrator import compile_kernels
     from biped_core.library import load_library
-    from biped_core.model import NU, as_state, relabel_torque, to_model_axes
+    from biped_core.model import relabel_torque, to_model_axes
     from biped_core.modes import SimMode
     from biped_core.params import load_params
     from biped_core.plant import FALL
@@ -53,6 +45,7 @@ try:
     from biped_core.settings import StepSettings
     from biped_interfaces.msg import SimStatus
     from biped_interfaces.srv import ApplyPush, ResetSimulation
+    from biped_sim_node.free_running import FreeRunning
     from biped_sim_node.parameters import PARAMETERS
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     not_sourced("biped_sim_node", exc)
@@ -62,7 +55,7 @@ ENDS = (SimStatus.FALLEN, SimStatus.CONSTRAINT_VIOLATED, SimStatus.LOCKSTEP_TIME
         SimStatus.FAULT, SimStatus.FOREIGN_TRAFFIC)
 
 
-class SimNode(Node):
+class SimNode(FreeRunning, Node):
     def __init__(self):
         super().__init__(T.SIM_NODE)
         p = self.p = declare(self, PARAMETERS)
@@ -91,8 +84,8 @@ class SimNode(Node):
         self.paused_impact, self.pending_push = None, None
         self.next_tick = time.monotonic()
         self.timing, self.last_u, self.step_misses = RunTiming(0.0), np.zeros(6), 0
-        self.armed, self.outbox, self.impact_at = False, None, None
-        self.awaited, self.answered = None, False     # the state published last: answered?
+        self.armed, self.outbox, self.impact_at, self.awaited, self.answered = \
+            False, None, None, None, False     # awaited: the state published last
         self.status(SimStatus.IDLE, "ready")
         self.create_timer(0.05, self.on_watchdog)
         self.create_timer(GRAPH_CHECK_PERIOD, self.on_graph_check)
@@ -250,54 +243,14 @@ class SimNode(Node):
         self.timing.round_trip.add(time.monotonic() - self.out.published_at)
         u = T.vector(msg.effort)
         self.timing.lap("convert")
-        t0 = time.perf_counter()
-        self.advance(u)
-        self.timing.tick.add(time.perf_counter() - t0)
+        self.timed(lambda: self.advance(u), start=False)
 
-    def on_free_torque(self, msg, mine: bool) -> None:
-        """Free-running: a valid torque of the current step is what the drives hold from now
-        on. The answer to the state published last is in time if it comes before the next
-        tick; a step's first answer starts the clock and acts over the step's first tick."""
-        if msg.step_index != self.plant.step:
-            return                                   # an earlier step's
-        try:
-            u = as_state(T.vector(msg.effort), "torque command", NU)
-        except BipedError as exc:
-            self.get_logger().error(f"rejected torque command: {exc}")
-            return
-        self.last_u = u
-        if not mine or self.answered:
-            return
-        self.answered = True
-        now = time.monotonic()
-        self.timing.round_trip.add(now - self.out.published_at)
-        if not self.armed:                           # the controller answers: the clock runs
-            self.armed, self.next_tick = True, now + self.plant.dt
-            if self.impact_at is not None:
-                self.timing.impact_wait.add(now - self.impact_at)
-            t0 = time.perf_counter()
+    def timed(self, work, start: bool = True) -> None:
+        """``work()``, a tick's work, timed as a whole (and its parts from now, ``start``)."""
+        t0 = time.perf_counter()
+        if start:
             self.timing.start()
-            self.advance(u)
-            self.timing.tick.add(time.perf_counter() - t0)
-
-    def on_free_tick(self) -> None:
-        """A free-running tick: publish the state the last tick made, then integrate the next
-        tick under the torque the drives hold; without an answer to the previous state by
-        now, that tick is a deadline miss."""
-        self.next_tick = max(self.next_tick + self.plant.dt, time.monotonic())
-        if not self.running or self.paused_impact is not None or not self.armed or \
-                self.outbox is None:
-            return
-        t0 = time.perf_counter()
-        self.timing.start()
-        fresh = self.answered
-        out, self.outbox = self.outbox, None
-        out()                                        # the state (or the impact: disarmed)
-        if self.running and self.armed and self.paused_impact is None:
-            if not fresh:
-                self.timing.misses += 1
-                self.step_misses += 1
-            self.advance(self.last_u)
+        work()
         self.timing.tick.add(time.perf_counter() - t0)
 
     def on_gait_status(self, msg) -> None:

@@ -289,7 +289,8 @@ def write_footprints(walk: LoggedWalk, path: Path) -> None:
     for fp in walk.footprints[::every]:
         ax.annotate(str(fp.step), fp.position[:2], textcoords="offset points", xytext=(0, 7),
                     ha="center", fontsize=7)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if by_gait or len(marked):                  # a log cut before its first footprint: none
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ys = [fp.position[1] for fp in walk.footprints] or [0.0]
     ax.set_ylim(min(ys) - 0.12, max(ys) + 0.12)
     ax.set_xlabel("x [m] (walking direction)")

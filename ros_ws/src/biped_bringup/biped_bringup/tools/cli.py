@@ -172,10 +172,11 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                                      "(default: the shipped one)")
     p.add_argument("--params", help="robot parameter file of every node (default: the "
                                     "shipped robot.yaml)")
-    p.add_argument("--rt-priority", type=_rt_priority, default=RT_PRIORITY, metavar="N",
+    p.add_argument("--rt-priority", type=_rt_priority, default=0, metavar="N",
                    help=f"run the simulator, the controller and the gait manager under the "
-                        f"real-time scheduler, SCHED_FIFO priority N (1-99; default "
-                        f"{RT_PRIORITY}; 0: normal scheduling), where the system permits it")
+                        f"real-time scheduler, SCHED_FIFO priority N (1-99, e.g. "
+                        f"{RT_PRIORITY}), where the system permits it (default 0: normal "
+                        f"scheduling)")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")

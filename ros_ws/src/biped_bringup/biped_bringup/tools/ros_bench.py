@@ -42,31 +42,45 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
         return json.loads((Path(tmp) / "sim_stats.json").read_text())
 
 
-def ros_bench(runs: int = 3) -> dict:
-    """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
-    machine is shared), the tick's split, and the tick over a floor measured just before
-    each run (the floor itself moves by up to 2x within minutes here); and one run of the
-    demo on MuJoCo's contact engine."""
+def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[float]]:
+    """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
+    normal scheduling), each after a floor measured the same way: their statistics and
+    the floors [us]."""
     from biped_bringup.tools.domains import claim
     stats, floors = [], []
     for _ in range(runs):
         lock = claim(None)              # the floor's two processes, on a domain of their own
         try:
-            floors.append(roundtrip_floor(lock.domain))
+            floors.append(roundtrip_floor(lock.domain, rt_priority=rt_priority))
         finally:
             lock.release()
-        stats.append(launch_stats(demo_scenario()))
-    mj = launch_stats(demo_scenario(), "--engine", "mujoco")
-    ratios = [st["ros_tick_us"] / f for st, f in zip(stats, floors)]
+        stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
+    return stats, floors
 
-    def median(key: str) -> float:
-        return statistics.median(st[key] for st in stats)
+
+def ros_bench(runs: int = 3) -> dict:
+    """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
+    machine is shared), the tick's split, and the tick over a floor measured just before
+    each run (the floor itself moves by up to 2x within minutes here); the same under
+    SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); and one
+    run of the demo on MuJoCo's contact engine."""
+    from biped_bringup.tools.system import RT_PRIORITY
+    stats, floors = rounds(runs)
+    rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
+    mj = launch_stats(demo_scenario(), "--engine", "mujoco")
+
+    def median(key: str, of: list[dict] = stats) -> float:
+        return statistics.median(st[key] for st in of)
+
+    def ratios(of: list[dict], under: list[float]) -> list[float]:
+        return [st["ros_tick_us"] / f for st, f in zip(of, under)]
     return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
             "ros_roundtrip_floor_us": statistics.median(floors),
-            "ros_tick_over_floor": statistics.median(ratios),
+            "ros_tick_over_floor": statistics.median(ratios(stats, floors)),
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in stats],
             "ros_tick_us_runs": [st["ros_tick_us"] for st in stats],
-            "ros_roundtrip_floor_us_runs": floors, "ros_tick_over_floor_runs": ratios,
+            "ros_roundtrip_floor_us_runs": floors,
+            "ros_tick_over_floor_runs": ratios(stats, floors),
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
@@ -74,19 +88,26 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_markers_us_per_tick": median("markers_publish_us_median")
             / stats[0]["markers_every_ticks"],
             "ros_ticks": stats[0]["ticks"],
-            "ros_scheduling": stats[0].get("scheduling", ""),
+            "ros_scheduling": stats[0]["scheduling"],
+            "ros_lockstep_rtf_realtime": median("real_time_factor", rt_stats),
+            "ros_lockstep_rtf_realtime_runs": [st["real_time_factor"] for st in rt_stats],
+            "ros_tick_us_realtime_runs": [st["ros_tick_us"] for st in rt_stats],
+            "ros_roundtrip_floor_us_realtime_runs": rt_floors,
+            "ros_tick_over_floor_realtime_runs": ratios(rt_stats, rt_floors),
+            "ros_scheduling_realtime": rt_stats[0]["scheduling"],
             "ros_lockstep_rtf_mujoco": mj["real_time_factor"],
             "ros_tick_us_mujoco": mj["ros_tick_us"]}
 
 
-def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3) -> float:
+def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3,
+                    rt_priority: int = 0) -> float:
     """ros_roundtrip_floor_us: the median round trip of a bare ping-pong between two
-    processes with the lockstep QoS (``pingpong``), the median of ``runs`` runs [us]."""
+    processes with the lockstep QoS (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0:
+    normal scheduling), the median of ``runs`` runs [us]."""
     from biped_bringup.tools.system import ros_env
-    env = ros_env(domain)
-    from biped_bringup.tools.system import RT_PRIORITY
     from biped_core.processes import realtime
-    rt = partial(realtime, RT_PRIORITY)     # scheduled as the launcher schedules the loop
+    env = ros_env(domain)
+    rt = partial(realtime, rt_priority) if rt_priority else None   # as the launcher would
     echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             preexec_fn=rt)

@@ -42,12 +42,14 @@ HISTORY = 500           # the latest statuses and impacts a client keeps
 # machine with fewer cores than busy processes, its batches of 1 kHz messages otherwise
 # take the CPU from the simulator, the controller and the gait manager when they are due.
 RECORDER_NICE = 10
-# The other nodes (the 1 kHz loop and the gait manager, which the clock waits for at each
-# impact) run under the real-time scheduler, SCHED_FIFO at this priority, where the system
-# permits it, as a robot's control loop does: no process of normal priority (the recorder,
-# a build, a browser) then takes their core when a tick is due. Measured here (one-off,
-# 2026-12-18, two runs each): lockstep real-time factor 0.90-0.94 against 0.77-0.78,
-# free-running deadline misses 12-17 % of the ticks against 23-27 %.
+# With --rt-priority N the other nodes (the 1 kHz loop and the gait manager, which the clock
+# waits for at each impact) run under the real-time scheduler, SCHED_FIFO at priority N,
+# where the system permits it, as a robot's control loop does: no process of normal priority
+# then takes their core when a tick is due. Measured here (one-off, 2026-12-18, two runs
+# each, at RT_PRIORITY): lockstep real-time factor 0.90-0.94 against 0.77-0.78, free-running
+# deadline misses 12-17 % of the ticks against 23-27 %. Not the default: two systems at once
+# on two cores then leave the recorder (normal priority) no CPU for seconds, and its log
+# loses messages (measured; the launcher then fails the run, naming the count).
 RT_PRIORITY = 20
 
 
@@ -105,7 +107,7 @@ class System:
     domain_id: int
     overrides: dict[str, dict] = field(default_factory=dict)
     record: bool = True
-    rt_priority: int = RT_PRIORITY      # SCHED_FIFO of the nodes but the recorder (0: none)
+    rt_priority: int = 0                # SCHED_FIFO of the nodes but the recorder (0: none)
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
 
