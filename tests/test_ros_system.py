@@ -87,19 +87,14 @@ def test_lockstep_is_deterministic(demo_runs):
             (y.header.stamp.sec, y.header.stamp.nanosec)
 
 
-def test_the_loops_nodes_run_real_time_where_this_machine_permits_it(demo_runs, tmp_path):
-    """The simulator of the demo ran under SCHED_FIFO at the launcher's priority where a
-    process here may have it (else at normal priority, and the launcher says which nodes);
-    a node that asked for it and runs without it is named, the recorder never asks."""
-    import sys
-
+def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(demo_runs,
+                                                                               tmp_path):
+    """By default the simulator runs at normal priority; a node that asked for SCHED_FIFO
+    and runs without it is named, the recorder never asks."""
     from biped_bringup.tools.system import RT_PRIORITY, System
-    probe = subprocess.run([sys.executable, "-c", "import sys; from biped_core.processes "
-                            f"import realtime; sys.exit(0 if realtime({RT_PRIORITY}) else 1)"])
-    stats = json.loads((demo_runs[0] / "sim_stats.json").read_text())
-    assert stats["scheduling"] == (f"SCHED_FIFO {RT_PRIORITY}" if probe.returncode == 0
-                                   else "SCHED_OTHER")
-    system = System(tmp_path, 0, {})
+    assert json.loads((demo_runs[0] / "sim_stats.json").read_text())["scheduling"] == \
+        "SCHED_OTHER"
+    system = System(tmp_path, 0, {}, rt_priority=RT_PRIORITY)
     system.procs = {name: subprocess.Popen(["sleep", "30"])
                     for name in ("controller_node", "biped_recorder")}
     try:
@@ -112,6 +107,27 @@ def test_the_loops_nodes_run_real_time_where_this_machine_permits_it(demo_runs, 
         for proc in system.procs.values():
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.wall_clock         # alone: real-time nodes would take the CPU of other tests' runs
+def test_rt_priority_runs_the_loops_nodes_real_time_where_permitted(tmp_path):
+    """With --rt-priority the simulator runs under SCHED_FIFO at that priority where a
+    process here may have it, else at normal priority and the launcher says so."""
+    import sys
+
+    from biped_bringup.tools.system import RT_PRIORITY
+    probe = subprocess.run([sys.executable, "-c", "import sys; from biped_core.processes "
+                            f"import realtime; sys.exit(0 if realtime({RT_PRIORITY}) else 1)"])
+    out = tmp_path / "rt"
+    proc = rosutil.launch(out, extra=("--rt-priority", str(RT_PRIORITY)))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    stats = json.loads((out / "sim_stats.json").read_text())
+    if probe.returncode == 0:
+        assert stats["scheduling"] == f"SCHED_FIFO {RT_PRIORITY}"
+        assert "not permitted" not in proc.stdout
+    else:
+        assert stats["scheduling"] == "SCHED_OTHER"
+        assert "real-time scheduling is not permitted here" in proc.stdout
 
 
 def test_mcap_log_is_a_ros2_bag(demo_runs):
