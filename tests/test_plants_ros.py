@@ -79,6 +79,27 @@ def test_a_heavier_torso_is_the_plants_alone_and_the_log_says_so(tmp_path):
     assert "Traceback" not in sim_args
 
 
+def test_a_free_running_run_is_judged_settled_by_its_step_to_step_change():
+    """The report judges a free-running run as its gait manager does: converged from the
+    step on which the change of x^- from step to step stays below the tolerance to the end
+    (its orbit, that of the one-tick computation delay, is not the reference)."""
+    from biped_core.report import settled_at
+    base = np.zeros(16)
+
+    def rows(changes):
+        x, out = base.copy(), []
+        for k, c in enumerate(changes, start=1):
+            x = x + c * np.eye(16)[0]
+            out.append({"step": k, "pre_impact_state": list(x)})
+        return out
+    # steps 1..8; the transition at step 3; below 1e-3 from step 6 on
+    walk = rows([0.1, 0.1, 0.2, 0.05, 2e-3, 5e-4, 1e-4, 1e-5])
+    assert settled_at(walk, 3, 1e-3) == 6
+    assert settled_at(walk, 7, 1e-3) == 7
+    assert settled_at(rows([0.1, 0.1, 0.2, 5e-4, 2e-3]), 3, 1e-3) is None   # not to the end
+    assert settled_at(walk[:1], 1, 1e-3) is None
+
+
 @pytest.mark.wall_clock
 def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     """On the wall clock the demo walks every step validly (its transition comes when the
@@ -101,6 +122,7 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["calls"][0]["response"]["accepted"]
     assert all("deadline_misses" in r for r in rows)
+    assert summary["convergence"] == "step-to-step" and summary["convergence_tol"] == 1e-3
     stats = json.loads((out / "sim_stats.json").read_text())
     assert stats["mode"] == "free-running"
     assert stats["deadline_misses"] == sum(r["deadline_misses"] for r in rows)

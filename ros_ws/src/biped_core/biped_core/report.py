@@ -29,9 +29,9 @@ from .animation import (
 )
 from .mcaplog import Log, read_log
 from .model import BipedModel
-from .modes import RunStatus, StepMode
+from .modes import Convergence, RunStatus, StepMode
 from .serialize import plain
-from .walking import first_below
+from .walking import converged_at, first_below, step_changes
 
 MODES = {0: "event", 1: "transition", 2: "nominal"}
 # What the report reads of a log (the rest, markers, joint states and the clock, is counted
@@ -134,6 +134,8 @@ def outcome_line(summary: dict) -> str:
         return f"the run ended {status}: {reason}"
     conv = summary["converged_at_step"]
     tail = f"; converged at step {conv}" if conv else ""
+    if conv and summary.get("convergence") == "step-to-step":
+        tail += f" (settled: step-to-step change below {summary['convergence_tol']:g})"
     end = f"ended {status}" if status else "has no status in the log (stopped early)"
     return f"the run {end} after {summary['steps']} steps, every step physically valid{tail}"
 
@@ -157,6 +159,17 @@ def format_table(rows: list[dict], misses: bool = False) -> str:
 
 def free_running(summary: dict) -> bool:
     return bool(summary.get("plant")) and not summary["plant"]["lockstep"]
+
+
+def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
+    """The step from which the step-to-step change of x^- stays below ``tol`` to the end of
+    the run, counted from the transition step ``first``: convergence in the sense the gait
+    manager judges a free-running run by (its ticks are not deterministic, and its orbit,
+    that of a one-tick computation delay, is not the reference)."""
+    xs = [np.asarray(r["pre_impact_state"], dtype=float) for r in rows if r["step"] >= first - 1]
+    if len(xs) < 2:
+        return None
+    return converged_at(step_changes(xs[0], xs[1:]), tol, Convergence.STEP, start=first)
 
 
 def walk_of_run(log: Log, run: int | None, states, params) -> tuple[BipedModel, LoggedWalk]:
@@ -224,7 +237,6 @@ def _figures(log: Log, rows: list[dict], out: Path, params, state_ticks: Ticks,
 def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     """The report of a run from its log; ``params``: the parameter file of the run (its
     convergence tolerance and physical limits)."""
-    tol = params.feedback.convergence_tol
     limits = C.PhysicalLimits.from_params(params)
     states, torques = Ticks.states(), Ticks.torques()
     log = read_log(log_path, topics=REPORT_TOPICS,
@@ -239,14 +251,19 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     violations = [v for r in rows for v in r["violations"]]
     reported = [s.reason for s in statuses if s.status == RunStatus.CONSTRAINT_VIOLATED]
     valid = not violations and not reported
-    if first is not None and valid:
+    plant = run_messages(log, "/biped/plant", last_run(log))
+    plant = plant_summary(plant[-1]) if plant else None
+    settle = free_running({"plant": plant})
+    tol = params.feedback.settle_tol if settle else params.feedback.convergence_tol
+    if first is not None and valid and settle:
+        conv = settled_at(rows, first, tol)
+    elif first is not None and valid:
         after = [r for r in rows if r["step"] >= first and r["error_norm"] is not None]
         k = first_below([r["error_norm"] for r in after], tol, start=0)
         conv = after[k]["step"] if k is not None else None
-    plant = run_messages(log, "/biped/plant", last_run(log))
     summary = {
         "log": str(log_path), "complete": log.complete, "damage": log.damage,
-        "plant": plant_summary(plant[-1]) if plant else None,
+        "plant": plant, "convergence": "step-to-step" if settle else "reference",
         "message_counts": log.counts(),
         "steps": len(rows), "transition_steps": trans,
         "converged_at_step": conv, "convergence_tol": tol,
