@@ -106,7 +106,8 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     walk has settled, if it does within the run);
     its deadline misses are counted per step (the report's column, the statistics' total),
     and the waits at the impacts for the next step's first torque are measured. With 2 ms
-    of delay in the controller every tick misses its deadline."""
+    of delay in the controller (its answers held back, in order) every tick misses its
+    deadline."""
     out = tmp_path / "free"
     proc = rosutil.launch(out, extra=("--free-running", "--report"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -134,4 +135,8 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert slow.returncode in (0, 1), slow.stdout + slow.stderr
     slow_stats = json.loads((late / "sim_stats.json").read_text())
     assert slow_stats["deadline_misses"] >= 0.9 * slow_stats["ticks"]
+    # every answer is timed, late ones too: the held-back 2 ms show in the round trip, and
+    # the controller answered every state (it held the answers back, it did not block)
+    assert 2000 <= slow_stats["tick_round_trip_us_median"] < 10000
+    assert stats["tick_round_trip_us_p90"] >= stats["tick_round_trip_us_median"]
     assert "Traceback" not in proc.stderr + slow.stderr

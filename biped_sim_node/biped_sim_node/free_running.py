@@ -15,14 +15,28 @@ from biped_bringup import topics as T
 from biped_core.errors import BipedError
 from biped_core.model import NU, as_state
 
+SENT_KEPT = 64       # states whose publication time is kept, for the age of a late answer
+
 
 class FreeRunning:
     """The node's free-running callbacks: ``on_free_torque`` (a torque taken from the
     lockstep subscription) and ``on_free_tick`` (the wall clock reached the next tick)."""
 
+    def sent_at(self, state: tuple, when: float) -> None:
+        """The state (step, stamp) went out at ``when``: its answer's round trip is timed
+        whenever it comes, late or not (the statistics of in-time answers alone would hide
+        the tail that misses)."""
+        self.sent[state] = when
+        if len(self.sent) > SENT_KEPT:
+            self.sent.pop(next(iter(self.sent)))
+
     def on_free_torque(self, msg, mine: bool) -> None:
         """Free-running: a valid torque of the current step is what the drives hold from now
         on; a step's first answer starts the clock and acts over the step's first tick."""
+        now = time.monotonic()
+        sent = self.sent.pop((msg.step_index, T.stamp_ns(msg.header.stamp)), None)
+        if sent is not None:
+            self.timing.round_trip.add(now - sent)
         if msg.step_index != self.plant.step:
             return                                   # an earlier step's
         try:
@@ -34,8 +48,6 @@ class FreeRunning:
         if not mine or self.answered:
             return
         self.answered = True
-        now = time.monotonic()
-        self.timing.round_trip.add(now - self.out.published_at)
         if not self.armed:                           # the controller answers: the clock runs
             self.armed, self.next_tick = True, now + self.plant.dt
             if self.impact_at is not None:

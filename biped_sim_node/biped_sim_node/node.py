@@ -86,6 +86,7 @@ class SimNode(FreeRunning, Node):
         self.timing, self.last_u, self.step_misses = RunTiming(0.0), np.zeros(6), 0
         self.armed, self.outbox, self.impact_at, self.awaited, self.answered = \
             False, None, None, None, False     # awaited: the state published last
+        self.sent: dict = {}              # free-running: (step, stamp) -> its publication
         self.status(SimStatus.IDLE, "ready")
         self.create_timer(0.05, self.on_watchdog)
         self.create_timer(GRAPH_CHECK_PERIOD, self.on_graph_check)
@@ -164,6 +165,7 @@ class SimNode(FreeRunning, Node):
         self.timing, self.running = RunTiming(self.plant.time), True
         self.step_misses, self.next_tick = 0, time.monotonic() + self.plant.dt
         self.armed, self.outbox = False, None     # free-running: until the first torque
+        self.sent.clear()
         self.impact_at = None
         self.out.start(self.params, self.spec, self.plant, self.run_id, self.p.lockstep, gait,
                        x0, impact, self.limits)
@@ -175,6 +177,8 @@ class SimNode(FreeRunning, Node):
         self.awaited = (self.plant.step, int(round(self.plant.time * 1e9)))
         self.answered = False
         self.out.tick(self.plant, self.run_id, self.timing.ticks, self.last_u, self.timing)
+        if not self.p.lockstep:
+            self.sent_at(self.awaited, self.out.published_at)
 
     # ---- the tick ---------------------------------------------------------------------------
     def advance(self, u) -> None:

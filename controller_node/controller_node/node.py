@@ -12,15 +12,19 @@ Fault, and the simulator ends the run with that reason.
 
 The sensor path is the controller's: with ``noise_angle`` / ``noise_rate`` it sees each
 state with seeded measurement noise (``biped_core.sensing``). ``artificial_delay`` and
-``artificial_jitter`` hold every answer back by that long (a uniform jitter on top, seeded),
-so that a free-running simulator's tolerance of late torques can be mapped.
+``artificial_jitter`` hold every answer back by that long (a uniform jitter on top, seeded)
+while the controller goes on answering the next states, as a slow link does (the answers
+keep their order), so that a free-running simulator's tolerance of late torques can be
+mapped.
 """
 from __future__ import annotations
 
 from biped_core.processes import not_sourced
 
 try:
+    import copy
     import time
+    from collections import deque
 
     import numpy as np
     from rclpy.node import Node
@@ -55,6 +59,7 @@ class ControllerNode(Node):
         self.sensor = NoiseSpec(float(p.noise_angle), float(p.noise_rate),
                                 int(p.noise_seed)).sensor(0)
         self.delay_rng = np.random.default_rng(int(p.noise_seed))
+        self.held: deque = deque()         # (due [monotonic s], TorqueCommand) held back
         compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.run_id: int | None = None     # the run of the latest StepCommand
         self.plans: dict = {}              # step -> (stamp of its first tick, StepPlan)
@@ -100,7 +105,17 @@ class ControllerNode(Node):
             self.on_state(pending)
 
     def wait_loop(self) -> WaitLoop:
+        if self.p.artificial_delay or self.p.artificial_jitter:
+            return WaitLoop(self.lockstep_node, self, self.next_due, self.publish_due)
         return WaitLoop(self.lockstep_node, self)
+
+    def next_due(self) -> float:
+        return self.held[0][0] if self.held else time.monotonic() + 1.0
+
+    def publish_due(self) -> None:
+        now = time.monotonic()
+        while self.held and self.held[0][0] <= now:
+            self.pub.publish(self.held.popleft()[1])
 
     def on_state(self, msg) -> None:
         x = self.sensor.measure(T.state_vector(msg))
@@ -142,7 +157,11 @@ class ControllerNode(Node):
         cmd.step_index, cmd.effort, cmd.run_id = step, u, msg.run_id
         cmd.header.stamp = msg.header.stamp
         if self.p.artificial_delay or self.p.artificial_jitter:
-            time.sleep(self.p.artificial_delay + self.p.artificial_jitter * self.delay_rng.random())
+            due = time.monotonic() + self.p.artificial_delay + \
+                self.p.artificial_jitter * self.delay_rng.random()
+            self.held.append((max(due, self.held[-1][0]) if self.held else due,
+                              copy.deepcopy(cmd)))
+            return
         self.pub.publish(cmd)
 
     def fault(self, state, reason: str) -> None:
