@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from biped_core.library import DEFAULT_LIBRARY_FILE
-from biped_core.mcaplog import read_log
+from biped_core.mcaplog import EmptyLogError, read_log
 from biped_core.modes import RunStatus
 from biped_core.paths import DEFAULT_PARAMS_FILE
 
@@ -160,7 +160,10 @@ def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(t
     out = tmp_path / "run"
     for f in [log, *(out / "logs").glob("*.log")]:
         assert "Traceback" not in f.read_text(), f
-    if (out / "run.mcap").is_file():
+    if "interrupted before anything was recorded" in text:    # stopped before its first
+        with pytest.raises(EmptyLogError):                    # message: a complete, empty file
+            read_log(out / "run.mcap")
+    elif (out / "run.mcap").is_file():
         assert read_log(out / "run.mcap").complete
         assert "interrupted before the scenario ended" in text
     else:

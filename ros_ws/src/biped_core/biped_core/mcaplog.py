@@ -47,6 +47,11 @@ class Log:
         return dict(self.message_counts)
 
 
+class EmptyLogError(BipedError):
+    """A complete MCAP file with no channel and no message in it (a recorder stopped before
+    the first message)."""
+
+
 def _describe(exc: BaseException) -> str:
     text = str(exc).strip()
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -179,7 +184,9 @@ def read_log(path: str | Path, decode: bool = True,
     if _lost_damage(lost):
         damage = (damage + "; " if damage else "") + _lost_damage(lost)
     if not out and not channels:
-        raise BipedError(f"{p} is not a readable MCAP log: {damage or 'no records'}")
+        if not damage:
+            raise EmptyLogError(f"{p} is not a readable MCAP log: no records")
+        raise BipedError(f"{p} is not a readable MCAP log: {damage}")
     out.sort(key=lambda m: m.log_time)      # stable: keeps arrival order at equal times
     info = {ch.topic: {"schema": schemas[ch.schema_id].name if ch.schema_id in schemas else "",
                        "schema_encoding": schemas[ch.schema_id].encoding

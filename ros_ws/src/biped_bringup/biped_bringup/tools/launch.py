@@ -224,6 +224,10 @@ def run(args) -> int:
             say(f"biped-ros: interrupted before the recorder had written {system.log_path}")
             return 130
         failure = failure or f"the recorder wrote no log {system.log_path}"
+    if interrupted and failure is None and system.record and empty_log(system.log_path):
+        say(f"biped-ros: interrupted before anything was recorded: {system.log_path} holds no "
+            f"message")
+        return 130
     if args.report and system.record and system.log_path.is_file():
         failure = report(system.log_path, out, failure, args.params)
     elif system.record and system.log_path.is_file() and failure is None:
@@ -291,6 +295,18 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
         st = client.run_status(r.run_id)
         if st is not None and st.ended:
             return f"{STATUS_NAMES.get(st.status, st.status)}: {st.reason}"
+
+
+def empty_log(log_path: Path) -> bool:
+    """The log is complete and holds nothing (the recorder stopped before the first message)."""
+    from biped_core.mcaplog import EmptyLogError, read_log
+    try:
+        read_log(log_path, decode=False, topics=())
+    except EmptyLogError:
+        return True
+    except BipedError:
+        return False
+    return False
 
 
 def log_damage(log_path: Path) -> str | None:
