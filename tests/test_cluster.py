@@ -108,3 +108,25 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise():
     assert "robustness: 8/8 (100 %)" in piped.stderr
     quiet = biped(*args[1:], "--quiet")
     assert "robustness:" not in quiet.stderr
+
+
+def test_a_stopped_sweeps_pool_teardown_error_is_dropped_and_nothing_else():
+    """CPython 3.11's process-pool manager thread may raise InvalidStateError when a stopped
+    sweep ends its workers (a cancelled future); that one error prints no traceback, any
+    other thread error still does."""
+    from concurrent.futures import InvalidStateError
+
+    from biped_core.parallel import _quiet_cancelled
+    seen = []
+    hook = _quiet_cancelled(lambda args: seen.append(args.exc_type))
+    for exc in (InvalidStateError("CANCELLED"), ValueError("a real error")):
+        def fail(e=exc):
+            raise e
+        t = threading.Thread(target=fail)
+        old, threading.excepthook = threading.excepthook, hook
+        try:
+            t.start()
+            t.join()
+        finally:
+            threading.excepthook = old
+    assert seen == [ValueError]

@@ -29,7 +29,13 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    Executor,
+    InvalidStateError,
+    ProcessPoolExecutor,
+    wait,
+)
 from contextlib import contextmanager
 from contextvars import ContextVar
 from functools import lru_cache
@@ -163,13 +169,16 @@ def pmap(fn: Callable[[Any], Any], tasks: Iterable, desc: str | None = None,
         with _stops_deferred() as stopped:
             pool = ProcessPoolExecutor(min(workers, len(tasks)),
                                        mp_context=mp.get_context("fork"), initializer=_pool_worker)
+            previous_hook = threading.excepthook
             try:
                 return _collect([pool.submit(fn, t) for t in tasks], progress, stopped)
             except BaseException:
+                threading.excepthook = _quiet_cancelled(previous_hook)
                 _end_workers(pool)
                 raise
             finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+                pool.shutdown(wait=True, cancel_futures=True)   # joins its manager thread
+                threading.excepthook = previous_hook
     finally:
         progress.close()
 
@@ -182,6 +191,17 @@ def _pool_worker() -> None:
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     die_with_parent(mp.parent_process().pid)
+
+
+def _quiet_cancelled(previous):
+    """A thread excepthook that drops the InvalidStateError of CPython 3.11's process-pool
+    manager thread, which, when the workers of a stopped sweep are ended, sets an exception
+    on a future the sweep has cancelled and prints that thread's traceback (seen once in a
+    Ctrl-C of `biped robustness`); anything else goes to ``previous``."""
+    def hook(args) -> None:
+        if not issubclass(args.exc_type, InvalidStateError):
+            previous(args)
+    return hook
 
 
 def _end_workers(pool: ProcessPoolExecutor) -> None:
