@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
+from biped_core.errors import BipedError
 from biped_core.library import DEFAULT_LIBRARY_FILE
-from biped_core.mcaplog import EmptyLogError, read_log
+from biped_core.mcaplog import empty_log, read_log
 from biped_core.modes import RunStatus
 from biped_core.paths import DEFAULT_PARAMS_FILE
 
@@ -161,7 +162,8 @@ def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(t
     for f in [log, *(out / "logs").glob("*.log")]:
         assert "Traceback" not in f.read_text(), f
     if "interrupted before anything was recorded" in text:    # stopped before its first
-        with pytest.raises(EmptyLogError):                    # message: a complete, empty file
+        assert empty_log(out / "run.mcap")                    # message: a complete, empty file
+        with pytest.raises(BipedError, match="no records"):
             read_log(out / "run.mcap")
     elif (out / "run.mcap").is_file():
         assert read_log(out / "run.mcap").complete
@@ -451,6 +453,21 @@ def test_status_reports_the_latest_step(tmp_path):
 
 
 # ---- 9. damaged logs -----------------------------------------------------------------------
+def test_an_empty_log_is_told_from_its_summary_and_nothing_else_is_empty(demo_log, tmp_path):
+    """A finished log that holds no message (a recorder stopped before the first) is empty;
+    the demo's log, a log cut short, a missing file and a file that is no log are not."""
+    from mcap.writer import Writer
+    empty = tmp_path / "empty.mcap"
+    with open(empty, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        w.finish()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(demo_log.read_bytes()[:5000])
+    assert empty_log(empty)
+    assert not any(empty_log(p) for p in (demo_log, cut, tmp_path / "none.mcap", DEMO))
+
+
 def test_damaged_logs_give_one_clear_line_or_a_partial_result(demo_log, tmp_path):
     data = demo_log.read_bytes()
     rng = random.Random(7)

@@ -47,11 +47,6 @@ class Log:
         return dict(self.message_counts)
 
 
-class EmptyLogError(BipedError):
-    """A complete MCAP file with no channel and no message in it (a recorder stopped before
-    the first message)."""
-
-
 def _describe(exc: BaseException) -> str:
     text = str(exc).strip()
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -184,9 +179,7 @@ def read_log(path: str | Path, decode: bool = True,
     if _lost_damage(lost):
         damage = (damage + "; " if damage else "") + _lost_damage(lost)
     if not out and not channels:
-        if not damage:
-            raise EmptyLogError(f"{p} is not a readable MCAP log: no records")
-        raise BipedError(f"{p} is not a readable MCAP log: {damage}")
+        raise BipedError(f"{p} is not a readable MCAP log: {damage or 'no records'}")
     out.sort(key=lambda m: m.log_time)      # stable: keeps arrival order at equal times
     info = {ch.topic: {"schema": schemas[ch.schema_id].name if ch.schema_id in schemas else "",
                        "schema_encoding": schemas[ch.schema_id].encoding
@@ -194,6 +187,19 @@ def read_log(path: str | Path, decode: bool = True,
                        "message_encoding": ch.message_encoding, "metadata": dict(ch.metadata)}
             for ch in channels.values()}
     return Log(str(p), out, info, not damage, profile, damage, dict(counts))
+
+
+def empty_log(path: str | Path) -> bool:
+    """The file is a finished MCAP log that holds no channel and no message (its recorder
+    stopped before the first one), read from its summary alone: no read through the file."""
+    from mcap.reader import make_reader
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:           # noqa: BLE001 - missing, unfinished or damaged: not "empty"
+        return False
+    stats = summary.statistics if summary is not None else None
+    return stats is not None and stats.message_count == 0 and stats.channel_count == 0
 
 
 REORDER_WINDOW_NS = 10 * 10 ** 9     # [ns] how far a message may follow later ones in a file

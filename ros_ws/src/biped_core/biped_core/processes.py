@@ -138,8 +138,8 @@ def scheduling(pid: int = 0) -> str:
         prio = os.sched_getparam(pid).sched_priority
     except OSError:
         return "unknown"
-    return f"SCHED_FIFO {prio}" if policy == os.SCHED_FIFO else \
-        ("SCHED_RR {prio}" if policy == os.SCHED_RR else "SCHED_OTHER")
+    name = {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}.get(policy)
+    return f"{name} {prio}" if name else "SCHED_OTHER"
 
 
 def handles_stop(pid: int) -> bool:

@@ -161,6 +161,7 @@ def run(args) -> int:
     from biped_bringup.tools.client import Client, run_scenario
     from biped_bringup.tools.domains import check_domain, claim
     from biped_bringup.tools.system import System
+    from biped_core.mcaplog import empty_log
     scenario, _, cond = check_inputs(args)
     requested = requested_domain(args.domain_id)
     if requested is not None:
@@ -295,18 +296,6 @@ def walk_until_stopped(client, system, gait: str) -> str | None:
         st = client.run_status(r.run_id)
         if st is not None and st.ended:
             return f"{STATUS_NAMES.get(st.status, st.status)}: {st.reason}"
-
-
-def empty_log(log_path: Path) -> bool:
-    """The log is complete and holds nothing (the recorder stopped before the first message)."""
-    from biped_core.mcaplog import EmptyLogError, read_log
-    try:
-        read_log(log_path, decode=False, topics=())
-    except EmptyLogError:
-        return True
-    except BipedError:
-        return False
-    return False
 
 
 def log_damage(log_path: Path) -> str | None:

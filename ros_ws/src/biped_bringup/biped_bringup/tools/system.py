@@ -130,6 +130,7 @@ class System:
             cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
                    *_param_args(params)]
             env[STACK_FILE_ENV] = str(self.stack_path(name))
+            nice, rt = (RECORDER_NICE, 0) if name == T.RECORDER_NODE else (0, self.rt_priority)
             with open(self.out_dir / "logs" / f"{name}.log", "wb") as log:
                 # A session of its own: Ctrl-C in the terminal reaches the launcher only,
                 # which then stops the children in order (the recorder last, so it sees
@@ -137,11 +138,8 @@ class System:
                 self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
-                                                    preexec_fn=partial(
-                                                        _child_setup, os.getpid(),
-                                                        *((RECORDER_NICE, 0) if name ==
-                                                          T.RECORDER_NODE else
-                                                          (0, self.rt_priority))))
+                                                    preexec_fn=partial(_child_setup,
+                                                                       os.getpid(), nice, rt))
 
     def scheduling(self) -> dict[str, str]:
         """How each running child is scheduled ('SCHED_FIFO 20', 'SCHED_OTHER')."""
