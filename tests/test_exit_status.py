@@ -3,6 +3,7 @@
 node run alone: 0), and a reader that goes away (a closed pipe) is no error."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -185,6 +186,23 @@ def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", proc.stdout).group(1))
     assert not (LOCK_DIR / f"domain-{domain}.lock").exists()
+    if len(os.sched_getaffinity(0)) > 1:        # the loop's CPU was claimed, and released
+        cpu = int(re.search(r"the 1 kHz loop \(simulator and controller\) on CPU (\d+)",
+                            proc.stdout).group(1))
+        assert not (LOCK_DIR / f"cpu-{cpu}.lock").exists()
+
+
+@pytest.mark.ros
+def test_a_loop_cpu_this_process_may_not_use_is_2_before_anything_starts(tmp_path):
+    out = tmp_path / "run"
+    cpu = max(os.sched_getaffinity(0)) + 1
+    proc = run(["biped-ros", "launch", "--out", str(out), "--loop-cpu", str(cpu)])
+    assert proc.returncode == 2, proc.stderr
+    assert last_line(proc.stderr) == f"biped-ros: error: --loop-cpu {cpu}: this process may " \
+        f"run on CPUs {', '.join(map(str, sorted(os.sched_getaffinity(0))))} only"
+    assert not out.exists()
+    bad = run(["biped-ros", "launch", "--out", str(out), "--loop-cpu", "fast"])
+    assert bad.returncode == 2 and "expected auto, none or a CPU's number" in bad.stderr
 
 
 def test_a_file_error_during_the_work_is_1_with_the_files_name(capsys):

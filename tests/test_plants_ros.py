@@ -3,6 +3,7 @@ the free-running simulator (the nodes as separate processes)."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -126,6 +127,7 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert summary["convergence"] == "step-to-step" and summary["convergence_tol"] == 1e-3
     stats = json.loads((out / "sim_stats.json").read_text())
     assert stats["mode"] == "free-running"
+    assert stats["cpus"] == sorted(os.sched_getaffinity(0))     # nothing pinned
     assert stats["deadline_misses"] == sum(r["deadline_misses"] for r in rows)
     assert stats["impact_wait_ms_median"] > 0
     assert "deadline misses" in (out / "report" / "steps.md").read_text()

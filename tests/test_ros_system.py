@@ -109,6 +109,38 @@ def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(
             proc.wait()
 
 
+def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(demo_runs,
+                                                                              tmp_path,
+                                                                              monkeypatch):
+    """In lockstep the simulator and the controller are pinned to one CPU, claimed per run
+    (two runs at once get two), the other nodes to the rest; free-running, or with 'none',
+    nothing is pinned; a CPU the launcher may not use is refused."""
+    from biped_bringup.tools import domains
+    from biped_bringup.tools.system import System, pin_loop
+    from biped_core.errors import InputError
+    mine = os.sched_getaffinity(0)
+    cpus = json.loads((demo_runs[0] / "sim_stats.json").read_text())["cpus"]
+    assert cpus == (sorted(mine) if len(mine) < 2 else [cpus[0]]) and cpus[0] in mine
+    monkeypatch.setattr(domains, "LOCK_DIR", tmp_path / "locks")   # not the live runs' claims
+    assert pin_loop("none", True) == (None, None)
+    assert pin_loop("auto", False) == (None, None)
+    assert pin_loop(min(mine), False) == (min(mine), None)      # asked for: pinned anyway
+    with pytest.raises(InputError, match="may run on CPUs"):
+        pin_loop(max(mine) + 1, True)
+    if len(mine) < 2:
+        assert pin_loop("auto", True) == (None, None)
+        return
+    first, held = pin_loop("auto", True)
+    second, held2 = pin_loop("auto", True)
+    assert first == max(mine) and second in mine and second != first
+    held.release()
+    held2.release()
+    system = System(tmp_path, 0, {}, loop_cpu=first)
+    assert system.cpus("biped_sim_node") == system.cpus("controller_node") == {first}
+    assert system.cpus("gait_manager_node") == system.cpus("biped_recorder") == mine - {first}
+    assert System(tmp_path, 0, {}).cpus("biped_sim_node") is None
+
+
 @pytest.mark.wall_clock         # alone: real-time nodes would take the CPU of other tests' runs
 def test_rt_priority_runs_the_loops_nodes_real_time_where_permitted(tmp_path):
     """With --rt-priority the simulator runs under SCHED_FIFO at that priority where a

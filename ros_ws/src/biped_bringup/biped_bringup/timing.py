@@ -4,6 +4,7 @@ tick split by part, and (free-running) the deadline misses; written as JSON when
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -72,7 +73,8 @@ class RunTiming:
               scheduling: str = "") -> dict:
         wall = time.monotonic() - self.wall_start
         parts = {f"tick_{p}_us_median": 1e6 * s.median() for p, s in self.parts.items()}
-        return {"mode": mode, "scheduling": scheduling, "ticks": self.ticks,
+        return {"mode": mode, "scheduling": scheduling,
+                "cpus": sorted(os.sched_getaffinity(0)), "ticks": self.ticks,
                 "sim_seconds": sim_time - self.sim_start,
                 "wall_seconds": wall, "real_time_factor": (sim_time - self.sim_start) / wall,
                 "tick_round_trip_us_median": 1e6 * self.round_trip.median(),

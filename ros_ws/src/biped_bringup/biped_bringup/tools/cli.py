@@ -158,6 +158,14 @@ def _rt_priority(text: str) -> int:
     return n
 
 
+def _loop_cpu(text: str):
+    if text in ("auto", "none"):
+        return text
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected auto, none or a CPU's number, got {text!r}")
+    return int(text)
+
+
 def _launch_options(p: argparse.ArgumentParser) -> None:
     from biped_bringup.tools.system import RT_PRIORITY
     from biped_core.modes import Engine
@@ -177,6 +185,10 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                         f"real-time scheduler, SCHED_FIFO priority N (1-99, e.g. "
                         f"{RT_PRIORITY}), where the system permits it (default 0: normal "
                         f"scheduling)")
+    p.add_argument("--loop-cpu", type=_loop_cpu, default="auto", metavar="CPU",
+                   help="the CPU of the 1 kHz loop's two nodes, the others on the rest: "
+                        "auto (default: in lockstep, on two CPUs or more, one no other run's "
+                        "loop holds), none, or a CPU's number")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")

@@ -1,9 +1,12 @@
-"""ROS domains for runs on one machine: a free one for each launcher, held while it runs.
+"""ROS domains (and loop CPUs) for runs on one machine: a free one for each launcher, held
+while it runs.
 
 Two runs on one ROS domain see each other's messages. A launcher given no domain takes a
 free one: each domain is claimed by an exclusive lock on a file in a folder every user
 shares, held as long as the launcher runs (the kernel releases it when the process ends,
 however it ends). A launcher given a domain that another launcher holds refuses to start.
+The CPU a run's 1 kHz loop is pinned to is claimed the same way (``claim_cpu``), so that
+two runs at once pin their loops to different CPUs.
 """
 from __future__ import annotations
 
@@ -26,9 +29,9 @@ def check_domain(domain: int) -> int:
 
 
 class DomainLock:
-    """A claimed domain; the claim ends with ``release()`` (which removes the lock file) or
-    with the process (the kernel releases the lock; the file of a killed launcher stays,
-    unlocked, and the next launch takes it)."""
+    """A claimed domain (or CPU: ``domain`` is then its number); the claim ends with
+    ``release()`` (which removes the lock file) or with the process (the kernel releases the
+    lock; the file of a killed launcher stays, unlocked, and the next launch takes it)."""
 
     def __init__(self, domain: int, fd: int | None, path: Path | None = None):
         self.domain, self._fd, self.path = domain, fd, path
@@ -44,12 +47,12 @@ class DomainLock:
             self._fd = None
 
 
-def _try_lock(domain: int) -> DomainLock | None:
+def _try_lock(domain: int, kind: str = "domain") -> DomainLock | None:
     try:
         if not LOCK_DIR.is_dir():
             LOCK_DIR.mkdir(exist_ok=True)
             os.chmod(LOCK_DIR, 0o1777)          # every user's launchers share it
-        path = LOCK_DIR / f"domain-{domain}.lock"
+        path = LOCK_DIR / f"{kind}-{domain}.lock"
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError:
         return DomainLock(domain, None)         # no place for locks: claim without one
@@ -64,7 +67,7 @@ def _try_lock(domain: int) -> DomainLock | None:
         same = False
     if not same:            # its holder removed it between our open and our lock: again
         os.close(fd)
-        return _try_lock(domain)
+        return _try_lock(domain, kind)
     os.ftruncate(fd, 0)
     os.write(fd, f"{os.getpid()}\n".encode())
     return DomainLock(domain, fd, path)
@@ -87,3 +90,13 @@ def claim(domain: int | None) -> DomainLock:
             return lock
     raise InputError(f"every ROS domain in {AUTO_DOMAINS.start}..{AUTO_DOMAINS.stop - 1} is in "
                      f"use by another biped-ros run on this machine")
+
+
+def claim_cpu(cpus) -> DomainLock | None:
+    """Claim the highest of ``cpus`` that no other run's loop holds (the lowest ones are where
+    a machine's other work tends to go); None if every one is held."""
+    for cpu in sorted(cpus, reverse=True):
+        lock = _try_lock(cpu, "cpu")
+        if lock is not None:
+            return lock
+    return None

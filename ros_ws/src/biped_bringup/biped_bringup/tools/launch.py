@@ -160,7 +160,7 @@ def run(args) -> int:
     from biped_bringup.nodeutil import init_rclpy
     from biped_bringup.tools.client import Client, run_scenario
     from biped_bringup.tools.domains import check_domain, claim
-    from biped_bringup.tools.system import System
+    from biped_bringup.tools.system import System, pin_loop
     from biped_core.mcaplog import empty_log
     scenario, _, cond = check_inputs(args)
     requested = requested_domain(args.domain_id)
@@ -168,8 +168,9 @@ def run(args) -> int:
         check_domain(requested)                         # before any folder is made
     out, existed = run_folder(args.out)
     try:
-        lock = claim(requested)
         overrides = node_parameters(args, scenario, cond, out)
+        cpu, cpu_lock = pin_loop(args.loop_cpu, overrides[T.SIM_NODE]["lockstep"])
+        lock = claim(requested)
     except BipedError as exc:
         explain_failure(exc, out, existed)
     domain = lock.domain
@@ -183,8 +184,11 @@ def run(args) -> int:
     if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
         say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}",
             err=False)
+    if cpu is not None:
+        say(f"biped-ros: the 1 kHz loop (simulator and controller) on CPU {cpu}, the other "
+            f"nodes on the others", err=False)
     system = System(out, domain, overrides, record=not args.no_record,
-                    rt_priority=args.rt_priority)
+                    rt_priority=args.rt_priority, loop_cpu=cpu)
     init_rclpy()
     client = Client("biped_launcher")
     result, failure, interrupted = None, None, False
@@ -215,6 +219,8 @@ def run(args) -> int:
         rclpy.try_shutdown()
         unclean = system.stop()
         lock.release()
+        if cpu_lock is not None:
+            cpu_lock.release()
     for name, code in unclean.items():
         if failure is None or name not in failure:
             failure = failure or system.death(name, code)

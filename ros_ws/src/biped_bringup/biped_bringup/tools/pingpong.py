@@ -8,7 +8,8 @@ second node spun every 20 ms). The median round trip is what rclpy and the middl
 per tick on this machine; a lockstep tick cannot be cheaper.
 
     python -m biped_bringup.tools.pingpong echo        # the answering side
-    python -m biped_bringup.tools.pingpong ping N      # N round trips; prints the median [us]
+    python -m biped_bringup.tools.pingpong ping N      # N round trips: prints the median [us]
+                                                       # and the fraction over 1 ms
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from biped_bringup.nodeutil import WaitLoop, init_rclpy, lockstep_node
 PING = "/biped_pingpong/state"
 PONG = "/biped_pingpong/torque"
 WARMUP = 200
+PERIOD = 1e-3       # [s] the control period a free-running loop must answer within
 
 
 def _topic(base: T.Topic, name: str) -> T.Topic:
@@ -51,8 +53,10 @@ def echo() -> None:
         pass
 
 
-def ping(n: int, timeout: float = 30.0) -> float:
-    """The median round trip of ``n`` exchanges after a warm-up [s]."""
+def ping(n: int, timeout: float = 30.0) -> tuple[float, float]:
+    """The median round trip of ``n`` exchanges after a warm-up [s], and the fraction of
+    them longer than ``PERIOD``: the deadline misses of a free-running loop that computed
+    nothing."""
     hot, cold = _nodes("biped_pingpong_ping")
     pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
     msg = T.STATE.msg_class()
@@ -84,7 +88,7 @@ def ping(n: int, timeout: float = 30.0) -> float:
     loop.run()
     if len(times) < n:
         raise RuntimeError("no answer from the echo process")
-    return statistics.median(times)
+    return statistics.median(times), sum(t > PERIOD for t in times) / len(times)
 
 
 def main(argv=None) -> int:
@@ -94,7 +98,8 @@ def main(argv=None) -> int:
         if argv and argv[0] == "echo":
             echo()
         else:
-            print(f"{1e6 * ping(int(argv[1]) if len(argv) > 1 else 2000):.1f}")
+            median, late = ping(int(argv[1]) if len(argv) > 1 else 2000)
+            print(f"{1e6 * median:.1f} {late:.5f}")
     finally:
         rclpy.try_shutdown()
     return 0

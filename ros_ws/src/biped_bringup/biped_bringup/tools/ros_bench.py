@@ -10,7 +10,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-from functools import partial
 from pathlib import Path
 
 from biped_bringup.timing import PARTS
@@ -44,16 +43,19 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
 
 def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[float]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
-    normal scheduling), each after a floor measured the same way: their statistics and
-    the floors [us]."""
-    from biped_bringup.tools.domains import claim
+    normal scheduling), each after a floor measured the same way (its two processes on one
+    CPU, as the launcher pins the loop's two nodes): their statistics and the floors [us]."""
+    from biped_bringup.tools.domains import claim_cpu
     stats, floors = [], []
     for _ in range(runs):
-        lock = claim(None)              # the floor's two processes, on a domain of their own
+        mine = os.sched_getaffinity(0)
+        cpu = claim_cpu(mine) if len(mine) > 1 else None
         try:
-            floors.append(roundtrip_floor(lock.domain, rt_priority=rt_priority))
+            floors.append(roundtrip_floor(rt_priority=rt_priority,
+                                          cpu=None if cpu is None else cpu.domain)[0])
         finally:
-            lock.release()
+            if cpu is not None:
+                cpu.release()           # for the launch to claim
         stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
     return stats, floors
 
@@ -67,6 +69,7 @@ def ros_bench(runs: int = 3) -> dict:
     from biped_bringup.tools.system import RT_PRIORITY
     stats, floors = rounds(runs)
     rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
+    apart, late = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
 
     def median(key: str, of: list[dict] = stats) -> float:
@@ -89,6 +92,9 @@ def ros_bench(runs: int = 3) -> dict:
             / stats[0]["markers_every_ticks"],
             "ros_ticks": stats[0]["ticks"],
             "ros_scheduling": stats[0]["scheduling"],
+            "ros_loop_cpus": stats[0]["cpus"],
+            "ros_roundtrip_floor_us_two_cpus": apart,
+            "ros_roundtrip_floor_late_fraction": late,
             "ros_lockstep_rtf_realtime": median("real_time_factor", rt_stats),
             "ros_lockstep_rtf_realtime_runs": [st["real_time_factor"] for st in rt_stats],
             "ros_tick_us_realtime_runs": [st["ros_tick_us"] for st in rt_stats],
@@ -99,25 +105,35 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_tick_us_mujoco": mj["ros_tick_us"]}
 
 
-def roundtrip_floor(domain: int, exchanges: int = 3000, runs: int = 3,
-                    rt_priority: int = 0) -> float:
+def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
+                    cpu: int | None = None) -> tuple[float, float]:
     """ros_roundtrip_floor_us: the median round trip of a bare ping-pong between two
     processes with the lockstep QoS (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0:
-    normal scheduling), the median of ``runs`` runs [us]."""
+    normal scheduling), both on ``cpu`` (None: wherever the system puts them), the median of
+    ``runs`` runs [us]; and the median fraction of round trips longer than the control
+    period (a free-running loop's deadline misses, had it nothing to compute). On a ROS
+    domain of its own."""
+    from biped_bringup.tools.domains import claim
     from biped_bringup.tools.system import ros_env
     from biped_core.processes import realtime
-    env = ros_env(domain)
-    rt = partial(realtime, rt_priority) if rt_priority else None   # as the launcher would
+
+    def setup() -> None:                # as the launcher sets up the loop's two nodes
+        if cpu is not None:
+            os.sched_setaffinity(0, {cpu})
+        if rt_priority:
+            realtime(rt_priority)
+    lock = claim(None)
+    env = ros_env(lock.domain)
     echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            preexec_fn=rt)
+                            preexec_fn=setup)
     try:
-        out = [float(subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
-                                     str(exchanges)], env=env, capture_output=True,
-                                    text=True, timeout=300, check=True,
-                                    preexec_fn=rt).stdout)
+        out = [subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
+                               str(exchanges)], env=env, capture_output=True, text=True,
+                              timeout=300, check=True, preexec_fn=setup).stdout.split()
                for _ in range(runs)]
     finally:
         echo.terminate()
         echo.wait(10)
-    return statistics.median(out)
+        lock.release()
+    return statistics.median(float(o[0]) for o in out), statistics.median(float(o[1]) for o in out)

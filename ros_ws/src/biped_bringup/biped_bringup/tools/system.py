@@ -27,7 +27,7 @@ from ament_index_python.packages import (
 
 from biped_bringup import topics as T
 from biped_bringup.nodeutil import STACK_FILE_ENV, STOP_DEADLINE
-from biped_core.errors import BipedError
+from biped_core.errors import BipedError, InputError
 from biped_core.processes import await_handlers, die_with_parent, realtime, scheduling
 from biped_interfaces.msg import SimStatus
 
@@ -51,10 +51,39 @@ RECORDER_NICE = 10
 # on two cores then leave the recorder (normal priority) no CPU for seconds, and its log
 # loses messages (measured; the launcher then fails the run, naming the count).
 RT_PRIORITY = 20
+# In lockstep the simulator and the controller take turns, never both at work: on one CPU
+# each wakes the other by a context switch, where on two it takes an inter-processor
+# interrupt, which costs a virtual machine most (measured here, one-off, 2026-12-18, on this
+# 2-core VM: a bare ping-pong's median round trip 226-275 us on one CPU, 456-561 us on two;
+# the demo's lockstep tick 706-772 us against 843-858 us, two runs each). The other nodes
+# then run on the other CPUs, out of the loop's way. Free-running, the plant's step overlaps
+# the controller's work, so nothing is pinned (measured: 12 % of the ticks missed pinned,
+# 11 % not, one run each).
+LOOP_NODES = (T.SIM_NODE, T.CONTROLLER_NODE)
 
 
-def _child_setup(parent: int, nice: int, rt_priority: int) -> None:
+def pin_loop(choice, lockstep: bool):
+    """(the CPU of the 1 kHz loop's two nodes, or None; its claim, or None) for --loop-cpu
+    ``choice``: 'auto' (lockstep on a machine of two CPUs or more: the highest one no other
+    run's loop holds), 'none', or a CPU's number (InputError if this process may not run
+    there)."""
+    from biped_bringup.tools.domains import claim_cpu
+    mine = os.sched_getaffinity(0)
+    if choice == "none" or (choice == "auto" and (not lockstep or len(mine) < 2)):
+        return None, None
+    if choice == "auto":
+        lock = claim_cpu(mine)
+        return (lock.domain, lock) if lock is not None else (None, None)
+    if choice not in mine:
+        raise InputError(f"--loop-cpu {choice}: this process may run on CPUs "
+                         f"{', '.join(map(str, sorted(mine)))} only")
+    return choice, None
+
+
+def _child_setup(parent: int, nice: int, rt_priority: int, cpus: set[int] | None) -> None:
     die_with_parent(parent)
+    if cpus:
+        os.sched_setaffinity(0, cpus)
     if nice:
         os.nice(nice)
     if rt_priority:
@@ -108,12 +137,22 @@ class System:
     overrides: dict[str, dict] = field(default_factory=dict)
     record: bool = True
     rt_priority: int = 0                # SCHED_FIFO of the nodes but the recorder (0: none)
+    loop_cpu: int | None = None         # the CPU of the loop's two nodes (None: unpinned)
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
 
     @property
     def log_path(self) -> Path:
         return self.out_dir / "run.mcap"
+
+    def cpus(self, name: str) -> set[int] | None:
+        """The CPUs node ``name`` may run on (None: wherever the launcher may): the loop's two
+        nodes on ``loop_cpu``, the others on the rest."""
+        if self.loop_cpu is None:
+            return None
+        if name in LOOP_NODES:
+            return {self.loop_cpu}
+        return (os.sched_getaffinity(0) - {self.loop_cpu}) or None
 
     def start(self) -> None:
         (self.out_dir / "logs").mkdir(parents=True, exist_ok=True)
@@ -139,7 +178,8 @@ class System:
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
                                                     preexec_fn=partial(_child_setup,
-                                                                       os.getpid(), nice, rt))
+                                                                       os.getpid(), nice, rt,
+                                                                       self.cpus(name)))
 
     def scheduling(self) -> dict[str, str]:
         """How each running child is scheduled ('SCHED_FIFO 20', 'SCHED_OTHER')."""
