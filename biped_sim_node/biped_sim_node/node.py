@@ -23,16 +23,10 @@ try:
     from std_srvs.srv import Trigger
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import (
-        WaitLoop,
-        declare,
-        lockstep_node,
-        new_run_id,
-        run_node,
-        wait_until,
-    )
+    from biped_bringup.nodeutil import declare, new_run_id, run_node, wait_until
     from biped_bringup.plant_topics import PlantTopics, push_impulse
     from biped_bringup.timing import RunTiming
+    from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.errors import BipedError
     from biped_core.integrator import compile_kernels
     from biped_core.library import load_library
@@ -244,7 +238,10 @@ class SimNode(FreeRunning, Node):
             return                                   # an older tick's
         self.timing.start(self.loop.woke)
         self.timing.lap("wait_take")
-        self.timing.round_trip.add(time.monotonic() - self.out.published_at)
+        waited = time.monotonic() - self.out.published_at
+        self.timing.round_trip.add(waited)
+        if self.out.after_start:            # a step's first tick: it waited for its plan
+            self.timing.impact_wait.add(waited)
         u = T.vector(msg.effort)
         self.timing.lap("convert")
         self.timed(lambda: self.advance(u), start=False)

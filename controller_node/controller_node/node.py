@@ -30,7 +30,8 @@ try:
     from rclpy.node import Node
 
     from biped_bringup import topics as T
-    from biped_bringup.nodeutil import WaitLoop, declare, lockstep_node, run_node
+    from biped_bringup.nodeutil import declare, run_node
+    from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.control import Controller, Output, compile_kernels
     from biped_core.model import BipedModel
     from biped_core.params import load_params
@@ -39,6 +40,11 @@ try:
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     not_sourced("controller_node", exc)
 
+
+# The controller's node of its own (not the lockstep one) serves only its parameters: its
+# executor is spun every 0.1 s, not every 20 ms (each spin costs ~0.6 ms on the 1 kHz loop's
+# CPU here).
+COLD_PERIOD = 0.1
 
 PARAMETERS = (
     ("params_file", "", "robot parameter file ('' = shipped robot.yaml)"),
@@ -106,8 +112,9 @@ class ControllerNode(Node):
 
     def wait_loop(self) -> WaitLoop:
         if self.p.artificial_delay or self.p.artificial_jitter:
-            return WaitLoop(self.lockstep_node, self, self.next_due, self.publish_due)
-        return WaitLoop(self.lockstep_node, self)
+            return WaitLoop(self.lockstep_node, self, self.next_due, self.publish_due,
+                            cold_period=COLD_PERIOD)
+        return WaitLoop(self.lockstep_node, self, cold_period=COLD_PERIOD)
 
     def next_due(self) -> float:
         return self.held[0][0] if self.held else time.monotonic() + 1.0

@@ -3,7 +3,7 @@
 One process publishes a HybridState and waits for the TorqueCommand that answers it; the
 other answers each state at once, computing nothing. Both use the lockstep topics' QoS,
 lean publishers and subscriptions on bare nodes, and the loop the simulator and the
-controller run (``nodeutil.WaitLoop``: one persistent wait set, messages taken directly, a
+controller run (``waitloop.WaitLoop``: one persistent wait set, messages taken directly, a
 second node spun every 20 ms). The median round trip is what rclpy and the middleware cost
 per tick on this machine; a lockstep tick cannot be cheaper.
 
@@ -20,7 +20,8 @@ import time
 import rclpy
 
 from biped_bringup import topics as T
-from biped_bringup.nodeutil import WaitLoop, init_rclpy, lockstep_node
+from biped_bringup.nodeutil import init_rclpy
+from biped_bringup.waitloop import WaitLoop, lockstep_node
 
 PING = "/biped_pingpong/state"
 PONG = "/biped_pingpong/torque"
