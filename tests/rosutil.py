@@ -43,6 +43,15 @@ def env_for(domain: int | None) -> dict:
     return env
 
 
+def realtime_permitted() -> bool:
+    """Whether a process here may have SCHED_FIFO at the launcher's RT_PRIORITY (asked of a
+    child, so that this one stays as it is)."""
+    from biped_bringup.tools.system import RT_PRIORITY
+    return subprocess.run([sys.executable, "-c", "import sys; from biped_core.processes "
+                           f"import realtime; sys.exit(0 if realtime({RT_PRIORITY}) else 1)"]
+                          ).returncode == 0
+
+
 def launch(out: Path, scenario: Path = DEMO, extra=(),
            timeout: float = 300) -> subprocess.CompletedProcess:
     """``biped-ros launch`` of ``scenario``, on a domain the launcher claims."""

@@ -103,8 +103,8 @@ def test_a_free_running_run_is_judged_settled_by_its_step_to_step_change():
 
 @pytest.mark.wall_clock
 def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
-    """On the wall clock the demo walks every step validly (its transition comes when the
-    walk has settled, if it does within the run);
+    """On the wall clock (under SCHED_FIFO where permitted) the demo walks every step validly
+    (its transition comes when the walk has settled, if it does within the run);
     its deadline misses are counted per step (the report's column, the statistics' total),
     and the waits at the impacts for the next step's first torque are measured. With 2 ms
     of delay in the controller (its answers held back, in order) every tick misses its
@@ -128,6 +128,10 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     stats = json.loads((out / "sim_stats.json").read_text())
     assert stats["mode"] == "free-running"
     assert stats["cpus"] == sorted(os.sched_getaffinity(0))     # nothing pinned
+    # Free-running runs real-time by default where this machine permits it.
+    from biped_bringup.tools.system import RT_PRIORITY
+    assert stats["scheduling"] == (f"SCHED_FIFO {RT_PRIORITY}" if rosutil.realtime_permitted()
+                                   else "SCHED_OTHER")
     assert stats["deadline_misses"] == sum(r["deadline_misses"] for r in rows)
     assert stats["impact_wait_ms_median"] > 0
     assert "deadline misses" in (out / "report" / "steps.md").read_text()

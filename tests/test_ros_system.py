@@ -145,16 +145,12 @@ def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(d
 def test_rt_priority_runs_the_loops_nodes_real_time_where_permitted(tmp_path):
     """With --rt-priority the simulator runs under SCHED_FIFO at that priority where a
     process here may have it, else at normal priority and the launcher says so."""
-    import sys
-
     from biped_bringup.tools.system import RT_PRIORITY
-    probe = subprocess.run([sys.executable, "-c", "import sys; from biped_core.processes "
-                            f"import realtime; sys.exit(0 if realtime({RT_PRIORITY}) else 1)"])
     out = tmp_path / "rt"
     proc = rosutil.launch(out, extra=("--rt-priority", str(RT_PRIORITY)))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     stats = json.loads((out / "sim_stats.json").read_text())
-    if probe.returncode == 0:
+    if rosutil.realtime_permitted():
         assert stats["scheduling"] == f"SCHED_FIFO {RT_PRIORITY}"
         assert "not permitted" not in proc.stdout
     else:

@@ -180,11 +180,11 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                                      "(default: the shipped one)")
     p.add_argument("--params", help="robot parameter file of every node (default: the "
                                     "shipped robot.yaml)")
-    p.add_argument("--rt-priority", type=_rt_priority, default=0, metavar="N",
+    p.add_argument("--rt-priority", type=_rt_priority, default=None, metavar="N",
                    help=f"run the simulator, the controller and the gait manager under the "
-                        f"real-time scheduler, SCHED_FIFO priority N (1-99, e.g. "
-                        f"{RT_PRIORITY}), where the system permits it (default 0: normal "
-                        f"scheduling)")
+                        f"real-time scheduler, SCHED_FIFO priority N (1-99), where the "
+                        f"system permits it; 0: normal scheduling (default: 0 in lockstep, "
+                        f"{RT_PRIORITY} free-running)")
     p.add_argument("--loop-cpu", type=_loop_cpu, default="auto", metavar="CPU",
                    help="the CPU of the 1 kHz loop's two nodes, the others on the rest: "
                         "auto (default: in lockstep, on two CPUs or more, one no other run's "

@@ -160,7 +160,7 @@ def run(args) -> int:
     from biped_bringup.nodeutil import init_rclpy
     from biped_bringup.tools.client import Client, run_scenario
     from biped_bringup.tools.domains import check_domain, claim
-    from biped_bringup.tools.system import System, pin_loop
+    from biped_bringup.tools.system import System, loop_priority, pin_loop
     from biped_core.mcaplog import empty_log
     scenario, _, cond = check_inputs(args)
     requested = requested_domain(args.domain_id)
@@ -169,7 +169,8 @@ def run(args) -> int:
     out, existed = run_folder(args.out)
     try:
         overrides = node_parameters(args, scenario, cond, out)
-        cpu, cpu_lock = pin_loop(args.loop_cpu, overrides[T.SIM_NODE]["lockstep"])
+        lockstep = overrides[T.SIM_NODE]["lockstep"]
+        cpu, cpu_lock = pin_loop(args.loop_cpu, lockstep)
         lock = claim(requested)
     except BipedError as exc:
         explain_failure(exc, out, existed)
@@ -188,7 +189,7 @@ def run(args) -> int:
         say(f"biped-ros: the 1 kHz loop (simulator and controller) on CPU {cpu}, the other "
             f"nodes on the others", err=False)
     system = System(out, domain, overrides, record=not args.no_record,
-                    rt_priority=args.rt_priority, loop_cpu=cpu)
+                    rt_priority=loop_priority(args.rt_priority, lockstep), loop_cpu=cpu)
     init_rclpy()
     client = Client("biped_launcher")
     result, failure, interrupted = None, None, False

@@ -64,13 +64,14 @@ def ros_bench(runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
     machine is shared), the tick's split, and the tick over a floor measured just before
     each run (the floor itself moves by up to 2x within minutes here); the same under
-    SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); and one
-    run of the demo on MuJoCo's contact engine."""
+    SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); one run
+    of the demo on MuJoCo's contact engine, and one free-running (its deadline misses)."""
     from biped_bringup.tools.system import RT_PRIORITY
     stats, floors = rounds(runs)
     rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
     apart, late = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
+    free = launch_stats(demo_scenario(), "--free-running")
 
     def median(key: str, of: list[dict] = stats) -> float:
         return statistics.median(st[key] for st in of)
@@ -101,6 +102,9 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_roundtrip_floor_us_realtime_runs": rt_floors,
             "ros_tick_over_floor_realtime_runs": ratios(rt_stats, rt_floors),
             "ros_scheduling_realtime": rt_stats[0]["scheduling"],
+            "ros_free_running_miss_fraction": free["deadline_misses"] / free["ticks"],
+            "ros_free_running_round_trip_us_p99": free["tick_round_trip_us_p99"],
+            "ros_free_running_scheduling": free["scheduling"],
             "ros_lockstep_rtf_mujoco": mj["real_time_factor"],
             "ros_tick_us_mujoco": mj["ros_tick_us"]}
 

@@ -45,11 +45,14 @@ RECORDER_NICE = 10
 # With --rt-priority N the other nodes (the 1 kHz loop and the gait manager, which the clock
 # waits for at each impact) run under the real-time scheduler, SCHED_FIFO at priority N,
 # where the system permits it, as a robot's control loop does: no process of normal priority
-# then takes their core when a tick is due. Measured here (one-off, 2026-12-18, two runs
-# each, at RT_PRIORITY): lockstep real-time factor 0.90-0.94 against 0.77-0.78, free-running
-# deadline misses 12-17 % of the ticks against 23-27 %. Not the default: two systems at once
-# on two cores then leave the recorder (normal priority) no CPU for seconds, and its log
-# loses messages (measured; the launcher then fails the run, naming the count).
+# then takes their core when a tick is due. A free-running run does so by default, at
+# RT_PRIORITY: it is rate-bound (its loop takes some 70 % of one core at 1 kHz, the rest is
+# the recorder's), and a deadline is all it has (one-off, 2026-12-18, the demo on this
+# 2-core VM: 0.32-0.70 % of the ticks missed in six runs, against 4.0-5.7 % in three at
+# normal priority the same hour). Lockstep does not: there the loop takes all of its CPU
+# while it runs, and two systems at once on two cores left the recorder (normal priority)
+# no CPU for seconds, and its log lost messages (measured; the launcher then failed the
+# run, naming the count).
 RT_PRIORITY = 20
 # In lockstep the simulator and the controller take turns, never both at work: on one CPU
 # each wakes the other by a context switch, where on two it takes an inter-processor
@@ -60,6 +63,14 @@ RT_PRIORITY = 20
 # the controller's work, so nothing is pinned (measured: 12 % of the ticks missed pinned,
 # 11 % not, one run each).
 LOOP_NODES = (T.SIM_NODE, T.CONTROLLER_NODE)
+
+
+def loop_priority(choice: int | None, lockstep: bool) -> int:
+    """The SCHED_FIFO priority of the nodes but the recorder for --rt-priority ``choice``
+    (None: 0, normal scheduling, in lockstep; RT_PRIORITY free-running)."""
+    if choice is not None:
+        return choice
+    return 0 if lockstep else RT_PRIORITY
 
 
 def pin_loop(choice, lockstep: bool):
