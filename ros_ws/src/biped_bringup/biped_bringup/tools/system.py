@@ -57,8 +57,8 @@ RT_PRIORITY = 20
 # In lockstep the simulator and the controller take turns, never both at work: on one CPU
 # each wakes the other by a context switch, where on two it takes an inter-processor
 # interrupt, which costs a virtual machine most (measured here, one-off, 2026-12-18, on this
-# 2-core VM: a bare ping-pong's median round trip 226-275 us on one CPU, 456-561 us on two;
-# the demo's lockstep tick 706-772 us against 843-858 us, two runs each). The other nodes
+# 2-core VM: a bare ping-pong's median round trip 183-275 us on one CPU, 307-561 us on two;
+# the demo's lockstep tick 705-772 us against 843-858 us). The other nodes
 # then run on the other CPUs, out of the loop's way. Free-running, the plant's step overlaps
 # the controller's work, so nothing is pinned (measured: 12 % of the ticks missed pinned,
 # 11 % not, one run each).
