@@ -130,11 +130,17 @@ def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(d
     if len(mine) < 2:
         assert pin_loop("auto", True) == (None, None)
         return
+    monkeypatch.setattr(domains, "max_frequency", lambda cpu: 0)   # as on this VM
     first, held = pin_loop("auto", True)
     second, held2 = pin_loop("auto", True)
     assert first == max(mine) and second in mine and second != first
     held.release()
     held2.release()
+    slow = max(mine)                    # an efficient core: the fast ones are taken first
+    monkeypatch.setattr(domains, "max_frequency", lambda cpu: 1 if cpu == slow else 2)
+    faster, held = pin_loop("auto", True)
+    assert faster != slow
+    held.release()
     system = System(tmp_path, 0, {}, loop_cpu=first)
     assert system.cpus("biped_sim_node") == system.cpus("controller_node") == {first}
     assert system.cpus("gait_manager_node") == system.cpus("biped_recorder") == mine - {first}

@@ -92,10 +92,22 @@ def claim(domain: int | None) -> DomainLock:
                      f"use by another biped-ros run on this machine")
 
 
+def max_frequency(cpu: int) -> int:
+    """The CPU's highest clock [kHz] as the kernel reports it (cpufreq), 0 where it does
+    not (a virtual machine): on a machine of fast and efficient cores the latter are the
+    slower and usually the higher-numbered."""
+    try:
+        return int(Path(f"/sys/devices/system/cpu/cpu{cpu}/cpufreq/cpuinfo_max_freq")
+                   .read_text())
+    except (OSError, ValueError):
+        return 0
+
+
 def claim_cpu(cpus) -> DomainLock | None:
-    """Claim the highest of ``cpus`` that no other run's loop holds (the lowest ones are where
-    a machine's other work tends to go); None if every one is held."""
-    for cpu in sorted(cpus, reverse=True):
+    """Claim one of ``cpus`` that no other run's loop holds: the fastest (``max_frequency``),
+    and of those the highest-numbered (the lowest ones are where a machine's other work
+    tends to go); None if every one is held."""
+    for cpu in sorted(cpus, key=lambda c: (-max_frequency(c), -c)):
         lock = _try_lock(cpu, "cpu")
         if lock is not None:
             return lock
