@@ -187,8 +187,8 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                         f"{RT_PRIORITY} free-running)")
     p.add_argument("--loop-cpu", type=_loop_cpu, default="auto", metavar="CPU",
                    help="the CPU of the 1 kHz loop's two nodes, the others on the rest: "
-                        "auto (default: in lockstep, on two CPUs or more, one no other run's "
-                        "loop holds), none, or a CPU's number")
+                        "auto (default: in lockstep, on two CPUs or more, the fastest one no "
+                        "other run's loop holds), none, or a CPU's number")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")
