@@ -48,7 +48,7 @@ RECORDER_NICE = 10
 # then takes their core when a tick is due. A free-running run does so by default, at
 # RT_PRIORITY: it is rate-bound (its loop takes some 70 % of one core at 1 kHz, the rest is
 # the recorder's), and a deadline is all it has (one-off, 2026-12-18, the demo on this
-# 2-core VM: 0.32-0.70 % of the ticks missed in six runs, against 4.0-5.7 % in three at
+# 2-core VM: 0.32-1.57 % of the ticks missed in ten runs, against 4.0-5.7 % in three at
 # normal priority the same hour). Lockstep does not: there the loop takes all of its CPU
 # while it runs, and two systems at once on two cores left the recorder (normal priority)
 # no CPU for seconds, and its log lost messages (measured; the launcher then failed the
