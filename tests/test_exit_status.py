@@ -192,6 +192,21 @@ def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
         assert not (LOCK_DIR / f"cpu-{cpu}.lock").exists()
 
 
+@pytest.mark.parametrize("program", ["biped", "biped-ros"])
+def test_a_stop_while_the_parser_is_built_is_130_in_one_line(program, monkeypatch, capsys):
+    """Building a command's parser imports modules, after the stop handlers are in place
+    (seen once in CI: a SIGINT there reached the user as a traceback)."""
+    import importlib
+    cli = importlib.import_module("biped_core.cli" if program == "biped" else
+                                  "biped_bringup.tools.cli")
+
+    def stopped():
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "build_parser", stopped)
+    assert cli.main(["--help"]) == 130
+    assert capsys.readouterr().err == f"{program}: interrupted\n"
+
+
 @pytest.mark.ros
 def test_a_loop_cpu_this_process_may_not_use_is_2_before_anything_starts(tmp_path):
     out = tmp_path / "run"

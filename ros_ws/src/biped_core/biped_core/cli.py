@@ -267,9 +267,9 @@ def sweep_pairs(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     from .parallel import cluster, parse_cluster, set_quiet
-    args = C.parse_args(build_parser(), sweep_pairs(sys.argv[1:] if argv is None else argv))
 
-    def work():
+    def work():                 # the parser too: building it imports (a stop may come then)
+        args = C.parse_args(build_parser(), sweep_pairs(sys.argv[1:] if argv is None else argv))
         spec = getattr(args, "cluster", "local")
         parse_cluster(spec)                      # a bad --cluster is refused before any work
         set_quiet(getattr(args, "quiet", False))

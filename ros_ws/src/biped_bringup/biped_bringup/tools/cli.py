@@ -266,9 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from biped_core.commands import exit_status, parse_args
-    args = parse_args(build_parser(), argv)
 
-    def work():
+    def work():                 # the parser too: building it imports (a stop may come then)
+        args = parse_args(build_parser(), argv)
         _imports()
         return args.func(args)
     return exit_status("biped-ros", work)
