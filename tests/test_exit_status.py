@@ -210,8 +210,9 @@ def test_a_stop_while_the_parser_is_built_is_130_in_one_line(program, monkeypatc
 @pytest.mark.ros
 def test_a_loop_cpu_this_process_may_not_use_is_2_before_anything_starts(tmp_path):
     out = tmp_path / "run"
-    cpu = max(os.sched_getaffinity(0)) + 1
-    proc = run(["biped-ros", "launch", "--out", str(out), "--loop-cpu", str(cpu)])
+    cpu = max(os.sched_getaffinity(0)) + 1      # (a plant of its own: nothing written either)
+    proc = run(["biped-ros", "launch", "--out", str(out), "--loop-cpu", str(cpu),
+                "--model-error", "m3=+0.1"])
     assert proc.returncode == 2, proc.stderr
     assert last_line(proc.stderr) == f"biped-ros: error: --loop-cpu {cpu}: this process may " \
         f"run on CPUs {', '.join(map(str, sorted(os.sched_getaffinity(0))))} only"

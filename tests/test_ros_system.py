@@ -116,7 +116,7 @@ def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(d
     (two runs at once get two), the other nodes to the rest; free-running, or with 'none',
     nothing is pinned; a CPU the launcher may not use is refused."""
     from biped_bringup.tools import domains
-    from biped_bringup.tools.system import System, pin_loop
+    from biped_bringup.tools.system import System, check_loop_cpu, pin_loop
     from biped_core.errors import InputError
     mine = os.sched_getaffinity(0)
     cpus = json.loads((demo_runs[0] / "sim_stats.json").read_text())["cpus"]
@@ -125,8 +125,9 @@ def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(d
     assert pin_loop("none", True) == (None, None)
     assert pin_loop("auto", False) == (None, None)
     assert pin_loop(min(mine), False) == (min(mine), None)      # asked for: pinned anyway
+    assert check_loop_cpu("auto") == "auto" and check_loop_cpu(min(mine)) == min(mine)
     with pytest.raises(InputError, match="may run on CPUs"):
-        pin_loop(max(mine) + 1, True)
+        check_loop_cpu(max(mine) + 1)
     if len(mine) < 2:
         assert pin_loop("auto", True) == (None, None)
         return

@@ -39,6 +39,7 @@ def requested_domain(domain_id: int | None) -> int | None:
 def check_inputs(args):
     """Every input of a launch, read and checked before anything starts: (scenario, the
     parameter and library files for the nodes, the plant's conditions)."""
+    from biped_bringup.tools.system import check_loop_cpu
     from biped_core.library import load_library
     from biped_core.params import load_params
     from biped_core.plants import conditions
@@ -65,6 +66,7 @@ def check_inputs(args):
     for name in ("controller_delay", "controller_jitter"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise InputError(f"--{name.replace('_', '-')} must lie in [0, 1] s")
+    check_loop_cpu(args.loop_cpu)
     return scenario, params, cond
 
 
@@ -168,12 +170,12 @@ def run(args) -> int:
         check_domain(requested)                         # before any folder is made
     out, existed = run_folder(args.out)
     try:
-        overrides = node_parameters(args, scenario, cond, out)
-        lockstep = overrides[T.SIM_NODE]["lockstep"]
-        cpu, cpu_lock = pin_loop(args.loop_cpu, lockstep)
         lock = claim(requested)
+        overrides = node_parameters(args, scenario, cond, out)
     except BipedError as exc:
         explain_failure(exc, out, existed)
+    lockstep = overrides[T.SIM_NODE]["lockstep"]
+    cpu, cpu_lock = pin_loop(args.loop_cpu, lockstep)
     domain = lock.domain
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -9,7 +9,7 @@ per tick on this machine; a lockstep tick cannot be cheaper.
 
     python -m biped_bringup.tools.pingpong echo        # the answering side
     python -m biped_bringup.tools.pingpong ping N      # N round trips: prints the median [us]
-                                                       # and the fraction over 1 ms
+                                                       # and the fraction over the period
 """
 from __future__ import annotations
 
@@ -26,7 +26,6 @@ from biped_bringup.waitloop import WaitLoop, lockstep_node
 PING = "/biped_pingpong/state"
 PONG = "/biped_pingpong/torque"
 WARMUP = 200
-PERIOD = 1e-3       # [s] the control period a free-running loop must answer within
 
 
 def _topic(base: T.Topic, name: str) -> T.Topic:
@@ -56,8 +55,10 @@ def echo() -> None:
 
 def ping(n: int, timeout: float = 30.0) -> tuple[float, float]:
     """The median round trip of ``n`` exchanges after a warm-up [s], and the fraction of
-    them longer than ``PERIOD``: the deadline misses of a free-running loop that computed
-    nothing."""
+    them longer than the control period of robot.yaml: the deadline misses of a
+    free-running loop that computed nothing."""
+    from biped_core.params import load_params
+    period = 1.0 / load_params().control.control_rate
     hot, cold = _nodes("biped_pingpong_ping")
     pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
     msg = T.STATE.msg_class()
@@ -89,7 +90,7 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float]:
     loop.run()
     if len(times) < n:
         raise RuntimeError("no answer from the echo process")
-    return statistics.median(times), sum(t > PERIOD for t in times) / len(times)
+    return statistics.median(times), sum(t > period for t in times) / len(times)
 
 
 def main(argv=None) -> int:

@@ -10,6 +10,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from functools import partial
 from pathlib import Path
 
 from biped_bringup.timing import PARTS
@@ -45,17 +46,15 @@ def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[float]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
     normal scheduling), each after a floor measured the same way (its two processes on one
     CPU, as the launcher pins the loop's two nodes): their statistics and the floors [us]."""
-    from biped_bringup.tools.domains import claim_cpu
+    from biped_bringup.tools.system import pin_loop
     stats, floors = [], []
     for _ in range(runs):
-        mine = os.sched_getaffinity(0)
-        cpu = claim_cpu(mine) if len(mine) > 1 else None
+        cpu, claimed = pin_loop("auto", lockstep=True)      # the CPU a launch would take
         try:
-            floors.append(roundtrip_floor(rt_priority=rt_priority,
-                                          cpu=None if cpu is None else cpu.domain)[0])
+            floors.append(roundtrip_floor(rt_priority=rt_priority, cpu=cpu)[0])
         finally:
-            if cpu is not None:
-                cpu.release()           # for the launch to claim
+            if claimed is not None:
+                claimed.release()       # for the launch to claim
         stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
     return stats, floors
 
@@ -118,14 +117,9 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
     period (a free-running loop's deadline misses, had it nothing to compute). On a ROS
     domain of its own."""
     from biped_bringup.tools.domains import claim
-    from biped_bringup.tools.system import ros_env
-    from biped_core.processes import realtime
-
-    def setup() -> None:                # as the launcher sets up the loop's two nodes
-        if cpu is not None:
-            os.sched_setaffinity(0, {cpu})
-        if rt_priority:
-            realtime(rt_priority)
+    from biped_bringup.tools.system import child_setup, ros_env
+    # as the launcher sets up the loop's two nodes
+    setup = partial(child_setup, os.getpid(), 0, rt_priority, None if cpu is None else {cpu})
     lock = claim(None)
     env = ros_env(lock.domain)
     echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,

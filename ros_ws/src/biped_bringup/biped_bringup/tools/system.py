@@ -73,11 +73,20 @@ def loop_priority(choice: int | None, lockstep: bool) -> int:
     return 0 if lockstep else RT_PRIORITY
 
 
+def check_loop_cpu(choice):
+    """--loop-cpu ``choice`` ('auto', 'none' or a CPU's number), checked with a launch's other
+    inputs: InputError for a CPU this process may not run on."""
+    mine = os.sched_getaffinity(0)
+    if choice not in ("auto", "none") and choice not in mine:
+        raise InputError(f"--loop-cpu {choice}: this process may run on CPUs "
+                         f"{', '.join(map(str, sorted(mine)))} only")
+    return choice
+
+
 def pin_loop(choice, lockstep: bool):
-    """(the CPU of the 1 kHz loop's two nodes, or None; its claim, or None) for --loop-cpu
-    ``choice``: 'auto' (lockstep on a machine of two CPUs or more: the highest one no other
-    run's loop holds), 'none', or a CPU's number (InputError if this process may not run
-    there)."""
+    """(the CPU of the 1 kHz loop's two nodes, or None; its claim, or None) for a checked
+    --loop-cpu ``choice`` (``check_loop_cpu``): 'auto' (lockstep on a machine of two CPUs or
+    more: the fastest free one, ``domains.claim_cpu``), 'none', or a CPU's number."""
     from biped_bringup.tools.domains import claim_cpu
     mine = os.sched_getaffinity(0)
     if choice == "none" or (choice == "auto" and (not lockstep or len(mine) < 2)):
@@ -85,13 +94,13 @@ def pin_loop(choice, lockstep: bool):
     if choice == "auto":
         lock = claim_cpu(mine)
         return (lock.domain, lock) if lock is not None else (None, None)
-    if choice not in mine:
-        raise InputError(f"--loop-cpu {choice}: this process may run on CPUs "
-                         f"{', '.join(map(str, sorted(mine)))} only")
     return choice, None
 
 
-def _child_setup(parent: int, nice: int, rt_priority: int, cpus: set[int] | None) -> None:
+def child_setup(parent: int, nice: int, rt_priority: int, cpus: set[int] | None) -> None:
+    """A child's set-up before it runs its program (``preexec_fn``): it dies with
+    ``parent``, runs on ``cpus`` (None: anywhere), at ``nice`` and, where permitted, under
+    SCHED_FIFO at ``rt_priority`` (0: normal scheduling)."""
     die_with_parent(parent)
     if cpus:
         os.sched_setaffinity(0, cpus)
@@ -188,7 +197,7 @@ class System:
                 self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
-                                                    preexec_fn=partial(_child_setup,
+                                                    preexec_fn=partial(child_setup,
                                                                        os.getpid(), nice, rt,
                                                                        self.cpus(name)))
 
