@@ -212,8 +212,9 @@ def free_port() -> int:
 
 
 def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
-    """--foxglove PORT: a Foxglove WebSocket client subscribes to /biped/markers and gets
-    MarkerArrays, as CDR with the log's ros2msg schema."""
+    """--foxglove PORT: a Foxglove WebSocket client finds a channel for every recorded topic
+    advertised, subscribes to /biped/markers and gets MarkerArrays, as CDR with the log's
+    ros2msg schema."""
     import struct
     import time
 
@@ -222,6 +223,7 @@ def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
     from visualization_msgs.msg import MarkerArray
 
     import rosutil
+    robot = {"links", "masses", "feet"}
     port = free_port()
     scenario = tmp_path / "walk.yaml"
     scenario.write_text("gait: gait1\nsteps: 1000\n")     # stopped below, once served
@@ -236,7 +238,7 @@ def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
             except OSError:
                 time.sleep(0.2)
         assert ws is not None, (tmp_path / "run.log").read_text()
-        channel, got = None, None
+        channel, got, advertised = None, None, set()
         while got is None and time.monotonic() < deadline:
             try:
                 frame = ws.recv()
@@ -245,20 +247,25 @@ def test_the_live_view_serves_the_markers_to_a_foxglove_client(tmp_path):
             if isinstance(frame, str):
                 op = json.loads(frame)
                 for ch in op.get("channels", []) if op["op"] == "advertise" else []:
+                    advertised.add(ch["topic"])
                     if ch["topic"] == TOPIC:
                         channel = ch
                         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                             {"id": 7, "channelId": ch["id"]}]}))
             elif frame[0] == 1 and struct.unpack_from("<I", frame, 1)[0] == 7:
-                got = deserialize_message(bytes(frame[13:]), MarkerArray)
+                served = deserialize_message(bytes(frame[13:]), MarkerArray)
+                if {m.ns for m in served.markers} >= robot:    # not the ground's alone
+                    got = served
         ws.close()
     finally:
         proc.send_signal(2)
         proc.wait(timeout=60)
     assert proc.returncode in (0, 130), (tmp_path / "run.log").read_text()
+    from biped_bringup import topics as T
+    assert advertised == {t.name for t in T.ALL_TOPICS}
     assert channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg"
     assert channel["schemaName"] == "visualization_msgs/msg/MarkerArray"
-    assert got is not None and {m.ns for m in got.markers} >= {"links", "masses", "feet"}
+    assert got is not None, "no MarkerArray of the robot was served"
     assert "Traceback" not in (out / "logs" / "biped_recorder.log").read_text()
     assert not rosutil.no_leftover_processes()
 

@@ -31,9 +31,13 @@ def check_port(port: int, host: str = HOST) -> None:
 
 
 class LiveView:
-    """One Foxglove WebSocket server and a channel per topic, made at its first message."""
+    """One Foxglove WebSocket server with a channel per topic, all of them made before it
+    serves: ``topics`` maps each topic to its (type name, ros2msg schema). A client finds
+    every channel advertised when it connects (a channel made at its topic's first message,
+    as before, could be advertised to a client that then subscribed in vain: the SDK said
+    "unknown channel" once in a loaded test run)."""
 
-    def __init__(self, port: int, host: str = HOST):
+    def __init__(self, port: int, topics: dict[str, tuple[str, str]], host: str = HOST):
         # Only a run that asks for the live view loads the SDK.
         try:
             import foxglove
@@ -41,25 +45,22 @@ class LiveView:
             raise BipedError(f"the live view needs the foxglove-sdk package ({exc}); "
                              f"make setup installs it") from None
 
-        self._fg = foxglove
+        self.channels = {
+            name: foxglove.Channel(name, message_encoding="cdr",
+                                   schema=foxglove.Schema(name=type_name, encoding="ros2msg",
+                                                          data=schema.encode()))
+            for name, (type_name, schema) in topics.items()}
         try:
             self.server = foxglove.start_server(name="biped", host=host, port=port)
         except Exception as exc:             # the SDK's own error types: say it in one line
             raise BipedError(f"cannot serve the live view on {host}:{port}: {exc}") from None
-        self.channels: dict[str, object] = {}
 
     @property
     def port(self) -> int:
         return self.server.port
 
-    def log(self, topic: str, type_name: str, schema: str, data: bytes, t_ns: int) -> None:
-        ch = self.channels.get(topic)
-        if ch is None:
-            ch = self.channels[topic] = self._fg.Channel(
-                topic, message_encoding="cdr",
-                schema=self._fg.Schema(name=type_name, encoding="ros2msg",
-                                       data=schema.encode()))
-        ch.log(data, log_time=t_ns)
+    def log(self, topic: str, data: bytes, t_ns: int) -> None:
+        self.channels[topic].log(data, log_time=t_ns)
 
     def stop(self) -> None:
         self.server.stop()

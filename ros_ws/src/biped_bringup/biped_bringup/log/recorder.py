@@ -63,7 +63,8 @@ class RecorderNode(Node):
                              enable_data_crcs=True)
         self.writer.start(profile="ros2", library="biped_bringup recorder")
         self.channels: dict[str, int] = {}
-        self.schemas: dict[str, str] = {}       # topic -> its ros2msg schema
+        self.schemas = {t.name: message_definition(t.type_name)    # topic -> its ros2msg
+                        for t in T.ALL_TOPICS}                       # schema
         self.sequence: dict[str, int] = {}
         self.count = 0
         self.dropped: dict[str, int] = {}
@@ -81,7 +82,8 @@ class RecorderNode(Node):
                              reliability=topic.qos.reliability, durability=topic.qos.durability)
             self.subs.append((topic, self.readers.create_subscription(
                 topic.msg_class, topic.name, lambda _m: None, qos, raw=True)))
-        self.live = LiveView(port) if port else None
+        self.live = LiveView(port, {t.name: (t.type_name, self.schemas[t.name])
+                                    for t in T.ALL_TOPICS}) if port else None
         if self.live is not None:
             self.get_logger().info(f"live view: ws://{LIVE_HOST}:{self.live.port}")
         self.create_timer(1.0 / DRAIN_HZ, self._drain)
@@ -91,9 +93,8 @@ class RecorderNode(Node):
     def _channel(self, topic: T.Topic) -> int:
         cid = self.channels.get(topic.name)
         if cid is None:
-            text = self.schemas[topic.name] = message_definition(topic.type_name)
             schema = self.writer.register_schema(name=topic.type_name, encoding="ros2msg",
-                                                 data=text.encode())
+                                                 data=self.schemas[topic.name].encode())
             offered = [i.qos_profile for i in
                        self.readers.get_publishers_info_by_topic(topic.name)]
             cid = self.writer.register_channel(
@@ -123,7 +124,7 @@ class RecorderNode(Node):
                                 sequence=self.sequence[topic.name])
         self.count += 1
         if self.live is not None:
-            self.live.log(topic.name, topic.type_name, self.schemas[topic.name], data, t)
+            self.live.log(topic.name, data, t)
 
     def _drain(self) -> None:
         """Take every message waiting on any reader, in arrival order per topic."""
