@@ -157,8 +157,9 @@ def format_table(rows: list[dict], misses: bool = False) -> str:
     return "\n".join(lines)
 
 
-def free_running(summary: dict) -> bool:
-    return bool(summary.get("plant")) and not summary["plant"]["lockstep"]
+def free_running(plant: dict | None) -> bool:
+    """Whether a run's plant (its summary's ``plant``) ran free, on the wall clock."""
+    return bool(plant) and not plant["lockstep"]
 
 
 def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
@@ -253,7 +254,7 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     valid = not violations and not reported
     plant = run_messages(log, "/biped/plant", last_run(log))
     plant = plant_summary(plant[-1]) if plant else None
-    settle = free_running({"plant": plant})
+    settle = free_running(plant)
     tol = params.feedback.settle_tol if settle else params.feedback.convergence_tol
     if first is not None and valid and settle:
         conv = settled_at(rows, first, tol)
@@ -280,7 +281,7 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
         "steps_table": rows,
     }
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
-    (out / "steps.md").write_text(format_table(rows, free_running(summary)) + "\n")
+    (out / "steps.md").write_text(format_table(rows, settle) + "\n")
     summary["walk_gif_frames"] = _figures(log, rows, out, params, states, torques)
     (out / "summary.json").write_text(json.dumps(plain(summary), indent=2))
     return summary

@@ -66,7 +66,7 @@ def report(args) -> None:
                          indent=2))
     else:
         from .report import format_table, free_running
-        print(format_table(summary["steps_table"], free_running(summary)))
+        print(format_table(summary["steps_table"], free_running(summary.get("plant"))))
         print(f"report in {args.out}/")
         print(plant_line(summary["plant"]))
         print(outcome_line(summary))

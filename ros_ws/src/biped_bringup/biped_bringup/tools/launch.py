@@ -333,7 +333,7 @@ def report(log_path: Path, out: Path, failure: str | None,
         summary = build_report(log_path, out / "report", load_params(params))
     except BipedError as exc:
         return failure or f"no report: {exc}"
-    say(format_table(summary["steps_table"], free_running(summary)), err=False)
+    say(format_table(summary["steps_table"], free_running(summary.get("plant"))), err=False)
     say(f"biped-ros: report: {plant_line(summary['plant'])}", err=False)
     say(f"biped-ros: report: {outcome_line(summary)}", err=False)
     say(f"biped-ros: log {log_path}, report {out / 'report'}/", err=False)
