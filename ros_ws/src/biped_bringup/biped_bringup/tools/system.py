@@ -60,8 +60,8 @@ RT_PRIORITY = 20
 # 2-core VM: a bare ping-pong's median round trip 183-275 us on one CPU, 307-561 us on two;
 # the demo's lockstep tick 705-772 us against 843-858 us). The other nodes
 # then run on the other CPUs, out of the loop's way. Free-running, the plant's step overlaps
-# the controller's work, so nothing is pinned (measured: 12 % of the ticks missed pinned,
-# 11 % not, one run each).
+# the controller's work, so nothing is pinned (measured under SCHED_FIFO 20, five demo runs
+# each: 7.2-11.4 % of the ticks missed pinned, 0.56-0.92 % not).
 LOOP_NODES = (T.SIM_NODE, T.CONTROLLER_NODE)
 
 
