@@ -63,8 +63,8 @@ class RecorderNode(Node):
                              enable_data_crcs=True)
         self.writer.start(profile="ros2", library="biped_bringup recorder")
         self.channels: dict[str, int] = {}
-        self.schemas = {t.name: message_definition(t.type_name)    # topic -> its ros2msg
-                        for t in T.ALL_TOPICS}                       # schema
+        # topic -> its ros2msg schema, for the log and the live view
+        self.schemas = {t.name: message_definition(t.type_name) for t in T.ALL_TOPICS}
         self.sequence: dict[str, int] = {}
         self.count = 0
         self.dropped: dict[str, int] = {}
