@@ -187,8 +187,7 @@ def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
     domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", proc.stdout).group(1))
     assert not (LOCK_DIR / f"domain-{domain}.lock").exists()
     if len(os.sched_getaffinity(0)) > 1:        # the loop's CPU was claimed, and released
-        cpu = int(re.search(r"the 1 kHz loop \(simulator and controller\) on CPU (\d+)",
-                            proc.stdout).group(1))
+        cpu = int(re.search(r"the 1 kHz loop's simulator on CPU (\d+)", proc.stdout).group(1))
         assert not (LOCK_DIR / f"cpu-{cpu}.lock").exists()
 
 

@@ -109,12 +109,13 @@ def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(
             proc.wait()
 
 
-def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(demo_runs,
-                                                                              tmp_path,
-                                                                              monkeypatch):
-    """In lockstep the simulator and the controller are pinned to one CPU, claimed per run
-    (two runs at once get two), the other nodes to the rest; free-running, or with 'none',
-    nothing is pinned; a CPU the launcher may not use is refused."""
+def test_the_lockstep_simulator_has_its_cpu_alone_and_the_others_keep_off_it(demo_runs,
+                                                                             tmp_path,
+                                                                             monkeypatch):
+    """In lockstep the simulator is pinned to one CPU, claimed per run (two runs at once get
+    two), the controller and the other nodes to the rest (``together``: the controller on
+    the simulator's CPU); free-running, or with 'none', nothing is pinned; a CPU the
+    launcher may not use is refused."""
     from biped_bringup.tools import domains
     from biped_bringup.tools.system import System, check_loop_cpu, pin_loop
     from biped_core.errors import InputError
@@ -143,8 +144,13 @@ def test_the_lockstep_loops_two_nodes_share_one_cpu_and_the_others_keep_off_it(d
     assert faster != slow
     held.release()
     system = System(tmp_path, 0, {}, loop_cpu=first)
-    assert system.cpus("biped_sim_node") == system.cpus("controller_node") == {first}
-    assert system.cpus("gait_manager_node") == system.cpus("biped_recorder") == mine - {first}
+    assert system.cpus("biped_sim_node") == {first}
+    for other in ("controller_node", "gait_manager_node", "biped_recorder"):
+        assert system.cpus(other) == mine - {first}
+    together = System(tmp_path, 0, {}, loop_cpu=first, loop_layout="together")
+    assert together.cpus("biped_sim_node") == together.cpus("controller_node") == {first}
+    assert together.cpus("gait_manager_node") == together.cpus("biped_recorder") == \
+        mine - {first}
     assert System(tmp_path, 0, {}).cpus("biped_sim_node") is None
 
 

@@ -167,7 +167,7 @@ def _loop_cpu(text: str):
 
 
 def _launch_options(p: argparse.ArgumentParser) -> None:
-    from biped_bringup.tools.system import RT_PRIORITY
+    from biped_bringup.tools.system import LOOP_LAYOUT, LOOP_LAYOUTS, RT_PRIORITY
     from biped_core.modes import Engine
     from biped_core.plants import GAINS
     p.add_argument("--scenario", help="scenario YAML (default: walk until Ctrl-C)")
@@ -186,9 +186,13 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                         f"system permits it; 0: normal scheduling (default: 0 in lockstep, "
                         f"{RT_PRIORITY} free-running)")
     p.add_argument("--loop-cpu", type=_loop_cpu, default="auto", metavar="CPU",
-                   help="the CPU of the 1 kHz loop's two nodes, the others on the rest: "
-                        "auto (default: in lockstep, on two CPUs or more, the fastest one no "
+                   help="the CPU of the 1 kHz loop, the other nodes on the rest: auto "
+                        "(default: in lockstep, on two CPUs or more, the fastest one no "
                         "other run's loop holds), none, or a CPU's number")
+    p.add_argument("--loop-layout", choices=list(LOOP_LAYOUTS), default=LOOP_LAYOUT,
+                   help="on the loop's CPU: the simulator alone, the controller with the "
+                        "other nodes (apart, default), or the simulator and the controller "
+                        "(together)")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")

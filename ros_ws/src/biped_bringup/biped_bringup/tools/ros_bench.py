@@ -13,6 +13,7 @@ import tempfile
 from functools import partial
 from pathlib import Path
 
+from biped_bringup import topics as T
 from biped_bringup.timing import PARTS
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -44,14 +45,15 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
 
 def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[float]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
-    normal scheduling), each after a floor measured the same way (its two processes on one
-    CPU, as the launcher pins the loop's two nodes): their statistics and the floors [us]."""
+    normal scheduling), each after a floor measured the same way (its two processes placed
+    as the launcher places the simulator and the controller): their statistics and the
+    floors [us]."""
     from biped_bringup.tools.system import pin_loop
     stats, floors = [], []
     for _ in range(runs):
         cpu, claimed = pin_loop("auto", lockstep=True)      # the CPU a launch would take
         try:
-            floors.append(roundtrip_floor(rt_priority=rt_priority, cpu=cpu)[0])
+            floors.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu)[0])
         finally:
             if claimed is not None:
                 claimed.release()       # for the launch to claim
@@ -65,10 +67,10 @@ def ros_bench(runs: int = 3) -> dict:
     each run (the floor itself moves by up to 2x within minutes here); the same under
     SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); one run
     of the demo on MuJoCo's contact engine, and one free-running (its deadline misses)."""
-    from biped_bringup.tools.system import RT_PRIORITY
+    from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
     stats, floors = rounds(runs)
     rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
-    apart, late = roundtrip_floor()
+    unpinned, late = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     free = launch_stats(demo_scenario(), "--free-running")
 
@@ -93,7 +95,8 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_ticks": stats[0]["ticks"],
             "ros_scheduling": stats[0]["scheduling"],
             "ros_loop_cpus": stats[0]["cpus"],
-            "ros_roundtrip_floor_us_two_cpus": apart,
+            "ros_loop_layout": LOOP_LAYOUT,
+            "ros_roundtrip_floor_us_two_cpus": unpinned,
             "ros_roundtrip_floor_late_fraction": late,
             "ros_lockstep_rtf_realtime": median("real_time_factor", rt_stats),
             "ros_lockstep_rtf_realtime_runs": [st["real_time_factor"] for st in rt_stats],
@@ -109,26 +112,32 @@ def ros_bench(runs: int = 3) -> dict:
 
 
 def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
-                    cpu: int | None = None) -> tuple[float, float]:
+                    loop_cpu: int | None = None,
+                    layout: str | None = None) -> tuple[float, float]:
     """ros_roundtrip_floor_us: the median round trip of a bare ping-pong between two
     processes with the lockstep QoS (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0:
-    normal scheduling), both on ``cpu`` (None: wherever the system puts them), the median of
-    ``runs`` runs [us]; and the median fraction of round trips longer than the control
-    period (a free-running loop's deadline misses, had it nothing to compute). On a ROS
-    domain of its own."""
+    normal scheduling), placed as the simulator (the ping) and the controller (the echo)
+    with the loop on ``loop_cpu`` in ``layout`` (``system.node_cpus``; None: the launcher's
+    default; ``loop_cpu`` None: wherever the system puts them), the median of ``runs``
+    runs [us]; and the median fraction of round trips longer than the control period (a
+    free-running loop's deadline misses, had it nothing to compute). On a ROS domain of its
+    own."""
     from biped_bringup.tools.domains import claim
-    from biped_bringup.tools.system import child_setup, ros_env
-    # as the launcher sets up the loop's two nodes
-    setup = partial(child_setup, os.getpid(), 0, rt_priority, None if cpu is None else {cpu})
+    from biped_bringup.tools.system import LOOP_LAYOUT, child_setup, node_cpus, ros_env
+
+    def setup(node: str):                   # as the launcher sets that node up
+        return partial(child_setup, os.getpid(), 0, rt_priority,
+                       node_cpus(node, loop_cpu, layout or LOOP_LAYOUT))
     lock = claim(None)
     env = ros_env(lock.domain)
     echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            preexec_fn=setup)
+                            preexec_fn=setup(T.CONTROLLER_NODE))
     try:
         out = [subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
                                str(exchanges)], env=env, capture_output=True, text=True,
-                              timeout=300, check=True, preexec_fn=setup).stdout.split()
+                              timeout=300, check=True,
+                              preexec_fn=setup(T.SIM_NODE)).stdout.split()
                for _ in range(runs)]
     finally:
         echo.terminate()

@@ -54,15 +54,35 @@ RECORDER_NICE = 10
 # no CPU for seconds, and its log lost messages (measured; the launcher then failed the
 # run, naming the count).
 RT_PRIORITY = 20
-# In lockstep the simulator and the controller take turns, never both at work: on one CPU
-# each wakes the other by a context switch, where on two it takes an inter-processor
-# interrupt, which costs a virtual machine most (measured here, one-off, 2026-12-18, on this
-# 2-core VM: a bare ping-pong's median round trip 183-275 us on one CPU, 307-561 us on two;
-# the demo's lockstep tick 705-772 us against 843-858 us). The other nodes
-# then run on the other CPUs, out of the loop's way. Free-running, the plant's step overlaps
-# the controller's work, so nothing is pinned (measured under SCHED_FIFO 20, five demo runs
-# each: 7.2-11.4 % of the ticks missed pinned, 0.56-0.92 % not).
+# In lockstep the simulator and the controller take turns, never both at work. Where each
+# wakes the other costs what it costs on the machine: across two CPUs an inter-processor
+# interrupt, on one a context switch that also evicts the other's caches. ``apart`` (the
+# default) gives the simulator its CPU alone and runs the controller with the other nodes on
+# the rest; ``together`` pins both to the loop's CPU. Measured here (one-off, 2026-12-18, a
+# 2-core AMD EPYC VM, the demo, interleaved, three runs each): the lockstep tick 537-576 us
+# apart against 665-707 us together (SCHED_FIFO 20: 456-465 against 604-611), a bare
+# ping-pong 235-239 us against 353-357 us. (An earlier 2-core VM measured the other way:
+# ping-pong 183-275 us on one CPU, 307-561 us on two.) Free-running, the plant's step
+# overlaps the controller's work, so nothing is pinned (measured under SCHED_FIFO 20, five
+# demo runs each: 7.2-11.4 % of the ticks missed with both on one CPU, 0.56-0.92 % unpinned).
+LOOP_LAYOUT = "apart"     # the default
+LOOP_LAYOUTS = {          # what the launcher says of each
+    "apart": "the 1 kHz loop's simulator on CPU {cpu}, its controller and the other nodes "
+             "on the others",
+    "together": "the 1 kHz loop (simulator and controller) on CPU {cpu}, the other nodes on "
+                "the others"}
 LOOP_NODES = (T.SIM_NODE, T.CONTROLLER_NODE)
+
+
+def node_cpus(name: str, loop_cpu: int | None, layout: str) -> set[int] | None:
+    """The CPUs node ``name`` may run on (None: wherever the launcher may) with the loop on
+    ``loop_cpu`` (None: nothing pinned) in ``layout``: the simulator there (and the
+    controller, ``together``), the others on the rest."""
+    if loop_cpu is None:
+        return None
+    if name == T.SIM_NODE or (layout == "together" and name in LOOP_NODES):
+        return {loop_cpu}
+    return (os.sched_getaffinity(0) - {loop_cpu}) or None
 
 
 def loop_priority(choice: int | None, lockstep: bool) -> int:
@@ -157,7 +177,9 @@ class System:
     overrides: dict[str, dict] = field(default_factory=dict)
     record: bool = True
     rt_priority: int = 0                # SCHED_FIFO of the nodes but the recorder (0: none)
-    loop_cpu: int | None = None         # the CPU of the loop's two nodes (None: unpinned)
+    loop_cpu: int | None = None         # the CPU of the loop (None: unpinned)
+    loop_layout: str = LOOP_LAYOUT      # of LOOP_LAYOUTS: the simulator alone on it, or
+                                        # with the controller
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
 
@@ -166,13 +188,8 @@ class System:
         return self.out_dir / "run.mcap"
 
     def cpus(self, name: str) -> set[int] | None:
-        """The CPUs node ``name`` may run on (None: wherever the launcher may): the loop's two
-        nodes on ``loop_cpu``, the others on the rest."""
-        if self.loop_cpu is None:
-            return None
-        if name in LOOP_NODES:
-            return {self.loop_cpu}
-        return (os.sched_getaffinity(0) - {self.loop_cpu}) or None
+        """The CPUs node ``name`` may run on (``node_cpus``)."""
+        return node_cpus(name, self.loop_cpu, self.loop_layout)
 
     def start(self) -> None:
         (self.out_dir / "logs").mkdir(parents=True, exist_ok=True)
