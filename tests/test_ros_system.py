@@ -154,6 +154,22 @@ def test_the_lockstep_simulator_has_its_cpu_alone_and_the_others_keep_off_it(dem
     assert System(tmp_path, 0, {}).cpus("biped_sim_node") is None
 
 
+def test_the_bench_floor_is_a_ping_pong_placed_as_the_launcher_places_the_loop(monkeypatch):
+    """The floor under ``ros_tick_over_floor``, in a short run: a bare ping-pong whose ping
+    runs where the launcher runs the simulator and whose echo where it runs the controller,
+    in either layout."""
+    from biped_bringup.tools import system
+    from biped_bringup.tools.ros_bench import roundtrip_floor
+    placed, real = [], system.node_cpus
+    monkeypatch.setattr(system, "node_cpus", lambda *a: placed.append(a) or real(*a))
+    cpu = max(os.sched_getaffinity(0))
+    for layout in system.LOOP_LAYOUTS:
+        floor, late = roundtrip_floor(exchanges=200, runs=1, loop_cpu=cpu, layout=layout)
+        assert 0.0 < floor < 50_000.0 and 0.0 <= late <= 1.0      # [us], a fraction
+    assert placed == [(node, cpu, layout) for layout in system.LOOP_LAYOUTS
+                      for node in ("controller_node", "biped_sim_node")]
+
+
 @pytest.mark.wall_clock         # alone: real-time nodes would take the CPU of other tests' runs
 def test_rt_priority_runs_the_loops_nodes_real_time_where_permitted(tmp_path):
     """With --rt-priority the simulator runs under SCHED_FIFO at that priority where a
