@@ -190,9 +190,9 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                         "(default: in lockstep, on two CPUs or more, the fastest one no "
                         "other run's loop holds), none, or a CPU's number")
     p.add_argument("--loop-layout", choices=list(LOOP_LAYOUTS), default=LOOP_LAYOUT,
-                   help="on the loop's CPU: the simulator alone, the controller with the "
-                        "other nodes (apart, default), or the simulator and the controller "
-                        "(together)")
+                   help="apart (default): the simulator alone on the loop's CPU, the "
+                        "controller with the other nodes; together: the simulator and the "
+                        "controller on it")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")
