@@ -63,8 +63,9 @@ RT_PRIORITY = 20
 # apart against 665-707 us together (SCHED_FIFO 20: 456-465 against 604-611), a bare
 # ping-pong 235-239 us against 353-357 us. (An earlier 2-core VM measured the other way:
 # ping-pong 183-275 us on one CPU, 307-561 us on two.) Free-running, the plant's step
-# overlaps the controller's work, so nothing is pinned (measured under SCHED_FIFO 20, five
-# demo runs each: 7.2-11.4 % of the ticks missed with both on one CPU, 0.56-0.92 % unpinned).
+# overlaps the controller's work, so nothing is pinned (measured under SCHED_FIFO 20, two
+# demo runs each: 1-2 of 6773 ticks missed unpinned, 92-121 apart, 307-330 together; on the
+# earlier VM, five runs each, 7.2-11.4 % together against 0.56-0.92 % unpinned).
 LOOP_LAYOUT = "apart"     # the default
 LOOP_LAYOUTS = {          # what the launcher says of each
     "apart": "the 1 kHz loop's simulator on CPU {cpu}, its controller and the other nodes "
