@@ -105,7 +105,7 @@ def check_loop_cpu(choice):
 
 
 def pin_loop(choice, lockstep: bool):
-    """(the CPU of the 1 kHz loop's two nodes, or None; its claim, or None) for a checked
+    """(the CPU of the 1 kHz loop, or None; its claim, or None) for a checked
     --loop-cpu ``choice`` (``check_loop_cpu``): 'auto' (lockstep on a machine of two CPUs or
     more: the fastest free one, ``domains.claim_cpu``), 'none', or a CPU's number."""
     from biped_bringup.tools.domains import claim_cpu
