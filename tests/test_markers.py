@@ -189,6 +189,35 @@ def test_every_frame_of_the_animation_shows_the_robot_where_the_model_puts_it(de
     assert elsewhere < len(frames) // 2, (elsewhere, len(frames))
 
 
+def test_the_robot_markers_refilled_in_place_are_the_ones_built_afresh(params, library):
+    """The simulator publishes one MarkerArray for the walking robot, moved in place
+    (``markers.refill``): as sent, field for field what building it again at each state
+    gives. (Both compared decoded: the CDR's padding bytes are not defined.)"""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from biped_bringup import markers as M
+    from biped_bringup.topics import to_stamp
+
+    class Pub:
+        def publish(self, msg):
+            self.sent = serialize_message(msg)
+    model, pub = BipedModel(params.robot), Pub()
+    robot = M.RobotMarkers(pub, model, 3)
+    g = library.gait("gait1")
+    states = [g.x_plus, g.x_star, 0.5 * (g.x_plus + g.x_star)]
+    for k, x in enumerate(states):
+        if k == 2:
+            robot.world.impact(np.array([0.15, 0.17, 0.0]), 0.1)   # the world moves on
+        robot.label = f"gait1 {k}"
+        robot.robot(x, to_stamp(0.1 * k), k + 1)
+        fresh = M.array(M.robot(to_stamp(0.1 * k), robot.world, body_points(model, x),
+                                f"gait1 {k}  step {k + 1}"))
+        assert deserialize_message(pub.sent, MarkerArray) == \
+            deserialize_message(serialize_message(fresh), MarkerArray)
+    assert len(set(map(tuple, states))) == 3
+
+
 def test_the_foxglove_layout_shows_the_markers():
     layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
     text = json.dumps(layout)

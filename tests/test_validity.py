@@ -1,4 +1,5 @@
 """Physical validity, defined once (biped_core.constraints), and verdicts that count it."""
+import itertools
 import json
 import subprocess
 
@@ -11,7 +12,7 @@ from biped_core.errors import InputError
 from biped_core.experiments import perturbation_experiment, transition_experiment
 from biped_core.model import NU
 from biped_core.modes import SimMode
-from biped_core.plant import Plant
+from biped_core.rigid import Plant
 
 
 def test_margins_name_value_and_limit():
@@ -104,6 +105,42 @@ def test_the_plant_reports_each_broken_constraint_once_per_step(params, library,
     assert C.TORQUE not in [m.constraint for m in again.violations]
     with pytest.raises(InputError, match="NaN"):
         plant.tick(np.full(NU, np.nan))
+
+
+def test_a_deferred_tick_settles_to_the_same_step_and_verdicts(sim, params, library,
+                                                              settings):
+    """The ROS simulator's ticks (``defer``: the state first, the record and the checks at
+    ``settle``) give the step, its record and the violations an undeferred plant gives;
+    a tick left unsettled is settled by the next one, which reports its violations."""
+    g = library.gait("gait1")
+    st = settings("gait1", mode=SimMode.SAMPLED)
+    out = event_output(g.x_plus, g.x_star, np.zeros(NU))
+    runs = {}
+    for mode in ("now", "settle", "next tick"):
+        plant = Plant.from_params(params, st)
+        plant.begin(g.x_plus)
+        broken = []                                     # (tick, message)
+        for k in itertools.count():
+            u = sim.controller.torque(out, plant.x)
+            if k == 100:
+                u[5] = -61.0                            # beyond u_max = 60 N m, this tick only
+            res = plant.tick(u, defer=mode != "now")
+            broken += [(k, m.message()) for m in res.violations]
+            if res.record is not None:
+                break
+            assert (plant._unsettled is not None) == (mode != "now")
+            if mode == "settle":
+                broken += [(k, m.message()) for m in plant.settle()]
+                assert plant._unsettled is None and plant.settle() == []
+        runs[mode] = (res.event, res.record, broken)
+    event, rec, broken = runs["now"]
+    assert event == "impact" and broken == [(100, "torque 61 N m > 60")]
+    assert runs["settle"][2] == broken and runs["next tick"][2] == [(101, broken[0][1])]
+    for other_event, other_rec, _ in runs.values():
+        assert other_event == event
+        assert np.array_equal(other_rec.x_minus, rec.x_minus)
+        assert np.array_equal(other_rec.u, rec.u)
+        np.testing.assert_equal(other_rec.values, rec.values)
 
 
 def test_the_plant_simulates_any_finite_state_or_says_why_not(params, settings):

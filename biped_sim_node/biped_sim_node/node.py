@@ -181,7 +181,9 @@ class SimNode(FreeRunning, Node):
             self.pending_push = None
         step = self.plant.step
         try:
-            res = self.plant.tick(u)
+            # Lockstep, a tick within its step publishes the next state before its record
+            # and checks (TickPlant.settle): they overlap the controller's work.
+            res = self.plant.tick(u, defer=self.p.lockstep)
         except BipedError as exc:
             # A malformed torque is not applied; the tick waits for a valid one.
             self.get_logger().error(f"rejected torque command: {exc}")
@@ -191,6 +193,15 @@ class SimNode(FreeRunning, Node):
         if res.event == IMPACT:             # the drives hold each physical joint's torque
             self.last_u = relabel_torque(self.last_u, 1 - self.plant.stance, self.plant.stance)
         self.timing.ticks += 1
+        published = res.event is None and self.p.lockstep
+        if published:
+            self.publish_state()
+            res.violations += self.plant.settle()
+        self.judge(res, step, published)
+
+    def judge(self, res, step: int, published: bool) -> None:
+        """What a tick of step ``step`` broke, and how it ended: a violation's status, a fall,
+        an impact; the next state, unless ``published`` (free-running: at its deadline)."""
         for m in res.violations:                     # a tick's value: the first crossing
             self.status(SimStatus.CONSTRAINT_VIOLATED, f"{m.message(step)} first at t = "
                         f"{self.plant.time:.4f} s (the step's extreme: its ImpactEvent)",
@@ -208,7 +219,8 @@ class SimNode(FreeRunning, Node):
                 self.paused_impact = args
                 return self.status(SimStatus.PAUSED, f"paused after step {step}", step=step)
             return self.emit(lambda: self.finish_impact(*args))
-        self.emit(self.publish_state)
+        if not published:
+            self.emit(self.publish_state)
 
     def emit(self, publish) -> None:
         """Publish what a tick produced: at once in lockstep; free-running, at the tick's

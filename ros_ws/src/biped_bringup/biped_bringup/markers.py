@@ -31,8 +31,14 @@ def _colour(rgba) -> ColorRGBA:
     return ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
 
 
+def _set(point, v) -> None:
+    point.x, point.y, point.z = float(v[0]), float(v[1]), float(v[2])
+
+
 def _point(v) -> Point:
-    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+    p = Point()
+    _set(p, v)
+    return p
 
 
 def _marker(stamp, ns: str, mid: int, kind: int) -> Marker:
@@ -44,32 +50,48 @@ def _marker(stamp, ns: str, mid: int, kind: int) -> Marker:
 
 
 def robot(stamp, world: WorldPlacement, points: dict[str, np.ndarray], text: str) -> list[Marker]:
-    """Links, masses, the two feet and the text, at the model points of the current step."""
-    wp = {k: world.to_world(v) for k, v in points.items()}
+    """Links, masses, the two feet and the text, at the model points of the current step
+    (placed by ``refill``)."""
     links = _marker(stamp, "links", 0, Marker.LINE_LIST)
     links.scale.x = LINK_WIDTH
     links.color = _colour((0.3, 0.3, 0.35, 1.0))
-    links.points = [_point(wp[n]) for pair in LINKS for n in pair]
+    links.points = [Point() for pair in LINKS for _ in pair]
     masses = _marker(stamp, "masses", 0, Marker.SPHERE_LIST)
     masses.scale.x = masses.scale.y = masses.scale.z = MASS_DEFAULT
     masses.color = _colour((0.15, 0.15, 0.2, 1.0))
-    masses.points = [_point(wp[n]) for n in MASSES]
+    masses.points = [Point() for _ in MASSES]
     masses.colors = [_colour((0.5, 0.1, 0.6, 1.0) if n == "torso" else (0.15, 0.15, 0.2, 1.0))
                      for n in MASSES]
     out = [links, masses]
-    for mid, name, colour in ((0, "foot_st", STANCE_COLOUR), (1, "foot_sw", SWING_COLOUR)):
+    for mid, colour in ((0, STANCE_COLOUR), (1, SWING_COLOUR)):
         f = _marker(stamp, "feet", mid, Marker.SPHERE)
-        f.pose.position = _point(wp[name])
         f.scale.x = f.scale.y = f.scale.z = FOOT
         f.color = _colour(colour)
         out.append(f)
     t = _marker(stamp, "text", 0, Marker.TEXT_VIEW_FACING)
-    t.pose.position = _point(wp["torso"] + np.array([0.0, 0.0, 0.25]))
     t.scale.z = 0.06
     t.color = _colour((0.0, 0.0, 0.0, 1.0))
-    t.text = text
     out.append(t)
+    refill(out, stamp, world, points, text)
     return out
+
+
+def refill(markers: list[Marker], stamp, world: WorldPlacement, points: dict[str, np.ndarray],
+           text: str) -> None:
+    """The markers of ``robot`` placed at the model points ``points``, in place: one set of
+    messages published again and again."""
+    links, masses, foot_st, foot_sw, label = markers
+    wp = {k: world.to_world(v) for k, v in points.items()}
+    for m in markers:
+        m.header.stamp = stamp
+    for point, name in zip(links.points, (n for pair in LINKS for n in pair)):
+        _set(point, wp[name])
+    for point, name in zip(masses.points, MASSES):
+        _set(point, wp[name])
+    _set(foot_st.pose.position, wp["foot_st"])
+    _set(foot_sw.pose.position, wp["foot_sw"])
+    _set(label.pose.position, wp["torso"] + np.array([0.0, 0.0, 0.25]))
+    label.text = text
 
 
 def footprint(stamp, fp: Footprint) -> Marker:
@@ -111,6 +133,7 @@ class RobotMarkers:
         self.world = WorldPlacement(keep=keep)
         self.label = ""
         self.timing = timing
+        self._robot: MarkerArray | None = None      # the walking robot's, refilled
 
     def start(self, stamp, label: str) -> None:
         """A new run: no footprint of the last one, the ground, the first footprint."""
@@ -120,9 +143,14 @@ class RobotMarkers:
                                 footprint(stamp, self.world.footprints[0])]))
 
     def robot(self, x, stamp, step: int) -> None:
-        """The robot at state x of the current step."""
-        self.pub.publish(array(robot(stamp, self.world, body_points(self.model, x),
-                                     f"{self.label}  step {step}")))
+        """The robot at state x of the current step (one message, refilled: rclpy sends it
+        at publish)."""
+        points, text = body_points(self.model, x), f"{self.label}  step {step}"
+        if self._robot is None:
+            self._robot = array(robot(stamp, self.world, points, text))
+        else:
+            refill(self._robot.markers, stamp, self.world, points, text)
+        self.pub.publish(self._robot)
 
     def impact(self, x_minus, impact, stamp, step: int) -> None:
         """The robot at the impact, its swing foot on the ground where the next step stands,

@@ -240,5 +240,5 @@ class Simulator:
 
 
 def _design_plant(model: BipedModel, settings: StepSettings) -> TickPlant:
-    from .plant import Plant
+    from .rigid import Plant
     return Plant(model, settings, None)

@@ -25,7 +25,7 @@ the plant's model the accelerations, and ``plant_field_stage`` the stage.
 
 ``plant_stage`` does the same for the zero-order-hold plant: one RK45 (Dormand-Prince
 5(4)) step of scipy's tableau over a control tick, with Pinocchio's ABA between the stages
-(``plant.Plant``).
+(``rigid.Plant``).
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """What the MuJoCo engines share: MuJoCo's models loaded, its warnings kept, and a tick's
 substeps, with a substep taken again at a shorter length to locate an event inside it.
 
-Both engines tick at the control rate like ``plant.Plant`` and hold the torque over the
+Both engines tick at the control rate like ``rigid.Plant`` and hold the torque over the
 tick, which MuJoCo integrates in substeps of its own timestep (``mujoco`` in robot.yaml). An
 event (an impact, a fall) found at the end of a substep is located inside it: the substep
 is taken again from its start with a shorter timestep, its length found by Brent's method.

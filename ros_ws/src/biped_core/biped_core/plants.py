@@ -10,7 +10,7 @@ its walks are bit-identical to walks without a spec.
 
 Engines (``modes.Engine``):
 
-* ``rigid``: the design model's own engine (``plant.Plant``), on the plant's robot;
+* ``rigid``: the design model's own engine (``rigid.Plant``), on the plant's robot;
 * ``mujoco-pinned``: MuJoCo's dynamics on the model's own tree, the rigid impact map
   (``mujoco_pinned.PinnedPlant``): the conformance check of the model against an engine
   written elsewhere;
@@ -29,7 +29,8 @@ from .errors import InputError
 from .model import NQ, NU, NX, BipedModel, as_state
 from .modes import Engine, choice
 from .params import PLANT_KEYS, Params, load_overlay, plant_value, with_plant_values
-from .plant import Plant, TickPlant
+from .plant import TickPlant
+from .rigid import Plant
 from .sensing import NoiseSpec
 from .settings import StepSettings
 

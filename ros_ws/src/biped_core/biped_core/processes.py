@@ -38,7 +38,8 @@ _stops_seen: list[int] = []
 
 def _stop(signum, _frame) -> None:
     _stops_seen.append(signum)
-    raise _StoppedWhileStarting
+    if len(_stops_seen) == 1:           # a second stop, while the first one ends the program,
+        raise _StoppedWhileStarting     # changes nothing
 
 
 def _unraisable(info) -> None:
@@ -54,11 +55,13 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     returns. A stop during the import exits with ``stopped_status`` after printing
     ``stopped_line`` (if any) on stderr. Afterwards the handlers there were are restored,
     or with ``interrupt`` every stop signal raises KeyboardInterrupt."""
-    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS}
+    previous = {}
     module, _, function = target.partition(":")
     sys.unraisablehook = _unraisable
     try:
-        try:
+        try:            # a stop that comes as soon as its handler is set is handled here too
+            for sig in STOP_SIGNALS:
+                previous[sig] = signal.signal(sig, _stop)
             main = getattr(importlib.import_module(module), function)
         except Exception:
             if not _stopped_while_starting():
@@ -143,14 +146,15 @@ def scheduling(pid: int = 0) -> str:
 
 
 def handles_stop(pid: int) -> bool:
-    """Whether process ``pid`` handles SIGTERM itself yet (``SigCgt`` of /proc/PID/status):
-    a program entered through ``run`` does from before its first import. A signal sent
-    earlier would meet Python's own start-up. True where /proc cannot tell."""
+    """Whether process ``pid`` handles every stop signal itself yet (``SigCgt`` of
+    /proc/PID/status): a program entered through ``run`` does from before its first import.
+    A signal sent earlier would meet Python's own start-up. True where /proc cannot tell."""
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
                 if line.startswith("SigCgt:"):
-                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+                    caught = int(line.split()[1], 16)
+                    return all(caught >> (sig - 1) & 1 for sig in STOP_SIGNALS)
     except (OSError, ValueError, IndexError):
         pass
     return True
