@@ -8,6 +8,7 @@ import random
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -283,6 +284,30 @@ def test_a_node_run_alone_stops_on_ctrl_c_with_status_0(tmp_path):
         proc.kill()
     assert up
     assert proc.returncode == 0 and "Traceback" not in text, text
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_the_instant_its_handler_is_set_is_clean(sig):
+    """A signal that arrives the moment ``processes.run`` has set its handler (here sent by
+    the process itself right then), and a second one after it, end the program with its
+    stopped status and its one line: no traceback."""
+    code = f"""
+import os, signal, sys
+from biped_core import processes
+real = signal.signal
+def signal_then_stop(s, handler):
+    old = real(s, handler)
+    if s == {int(sig)} and handler is processes._stop:
+        os.kill(os.getpid(), s)
+        os.kill(os.getpid(), s)
+    return old
+processes.signal.signal = signal_then_stop
+processes.run("json:dumps", 130, "prog: interrupted", interrupt=True)
+print("not stopped")
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (130, "", "prog: interrupted\n")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
