@@ -87,6 +87,24 @@ def test_lockstep_is_deterministic(demo_runs):
             (y.header.stamp.sec, y.header.stamp.nanosec)
 
 
+def test_the_controller_times_its_answers_within_the_simulators_round_trip(demo_runs):
+    """controller_stats.json splits the controller's work of a tick; that work lies within
+    the round trip the simulator measured from the state's publication to its torque, and
+    every state the loop took and answered at once is counted: a step's first state may
+    wait for its StepCommand and is answered untimed, and the run's last state may be
+    answered after the simulator's last tick."""
+    from biped_bringup.timing import CONTROLLER_PARTS
+    for out in demo_runs:
+        sim = json.loads((out / "sim_stats.json").read_text())
+        ctl = json.loads((out / "controller_stats.json").read_text())
+        steps = len(impacts(out)) + 1
+        assert sim["ticks"] - steps <= ctl["ticks"] <= sim["ticks"] + 1
+        work = ctl["tick_work_us_median"]
+        assert 0.0 < work < sim["tick_round_trip_us_median"]
+        for part in CONTROLLER_PARTS:
+            assert 0.0 < ctl[f"tick_{part}_us_median"] <= work
+
+
 def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(demo_runs,
                                                                                tmp_path):
     """By default the simulator runs at normal priority; a node that asked for SCHED_FIFO
@@ -164,8 +182,10 @@ def test_the_bench_floor_is_a_ping_pong_placed_as_the_launcher_places_the_loop(m
     monkeypatch.setattr(system, "node_cpus", lambda *a: placed.append(a) or real(*a))
     cpu = max(os.sched_getaffinity(0))
     for layout in system.LOOP_LAYOUTS:
-        floor, late = roundtrip_floor(exchanges=200, runs=1, loop_cpu=cpu, layout=layout)
-        assert 0.0 < floor < 50_000.0 and 0.0 <= late <= 1.0      # [us], a fraction
+        floor = roundtrip_floor(exchanges=200, runs=1, loop_cpu=cpu, layout=layout)
+        assert 0.0 < floor["us"] < 50_000.0 and 0.0 <= floor["late_fraction"] <= 1.0
+        # the ping's publish and its wake-up to the answer's callback lie within a round trip
+        assert 0.0 < floor["publish"] + floor["wait_take"] < floor["us"]
     assert placed == [(node, cpu, layout) for layout in system.LOOP_LAYOUTS
                       for node in ("controller_node", "biped_sim_node")]
 

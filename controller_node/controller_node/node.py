@@ -31,6 +31,7 @@ try:
 
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import declare, run_node
+    from biped_bringup.timing import CONTROLLER_PARTS, Split, write_json
     from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.control import Controller, Output, compile_kernels
     from biped_core.model import BipedModel
@@ -53,6 +54,8 @@ PARAMETERS = (
     ("noise_seed", 0, "seed of the measurement noise"),
     ("artificial_delay", 0.0, "hold every torque answer back this long [s]"),
     ("artificial_jitter", 0.0, "and by up to this much more, uniform and seeded [s]"),
+    ("stats_file", "", "write the wall-clock split of the controller's ticks (JSON) here "
+                       "when it stops"),
 )
 
 
@@ -75,6 +78,8 @@ class ControllerNode(Node):
         self.pub = T.publisher(self, T.TORQUE, lean=True)
         self.cmd = TorqueCommand()
         self.pub_fault = T.publisher(self, T.FAULT)
+        self.timing = Split(CONTROLLER_PARTS)   # the states answered as they arrived
+        self.loop = None
         # The 1 kHz states (and the step commands they wait for) are served by a bare node
         # of their own (nodeutil).
         self.lockstep_node = lockstep_node(f"{T.CONTROLLER_NODE}_lockstep")
@@ -108,13 +113,23 @@ class ControllerNode(Node):
                 self.pending.step_index == plan.step and \
                 T.stamp_ns(self.pending.header.stamp) == self.plans[plan.step][0]:
             pending, self.pending = self.pending, None
-            self.on_state(pending)
+            self.answer(pending, timed=False)
 
     def wait_loop(self) -> WaitLoop:
         if self.p.artificial_delay or self.p.artificial_jitter:
-            return WaitLoop(self.lockstep_node, self, self.next_due, self.publish_due,
-                            cold_period=COLD_PERIOD)
-        return WaitLoop(self.lockstep_node, self, cold_period=COLD_PERIOD)
+            self.loop = WaitLoop(self.lockstep_node, self, self.next_due, self.publish_due,
+                                 cold_period=COLD_PERIOD)
+        else:
+            self.loop = WaitLoop(self.lockstep_node, self, cold_period=COLD_PERIOD)
+        return self.loop
+
+    def close(self) -> None:
+        """A stop writes the split of the ticks answered so far (``stats_file``)."""
+        if self.p.stats_file and self.timing.tick.n:
+            error = write_json(self.p.stats_file, {"ticks": self.timing.tick.n,
+                                                   **self.timing.medians()})
+            if error:
+                self.get_logger().error(error)
 
     def next_due(self) -> float:
         return self.held[0][0] if self.held else time.monotonic() + 1.0
@@ -125,10 +140,20 @@ class ControllerNode(Node):
             self.pub.publish(self.held.popleft()[1])
 
     def on_state(self, msg) -> None:
+        self.answer(msg, timed=self.loop is not None)
+
+    def answer(self, msg, timed: bool) -> None:
+        """Answer the state ``msg``; ``timed``: it has just been taken by the loop, and its
+        answer's parts are timed from the loop's wake-up."""
+        if timed:
+            self.timing.start(self.loop.woke)
+            self.timing.lap("wait_take")
         x = self.sensor.measure(T.state_vector(msg))
         if not T.finite(x):
             self.get_logger().error(f"rejected HybridState at step {msg.step_index}: NaN state")
             return
+        if timed:
+            self.timing.lap("convert")
         if msg.run_id != self.run_id:
             self.pending = msg              # answered once this run's StepCommand arrives
             return
@@ -169,7 +194,12 @@ class ControllerNode(Node):
             self.held.append((max(due, self.held[-1][0]) if self.held else due,
                               copy.deepcopy(cmd)))
             return
+        if timed:
+            self.timing.lap("control")
         self.pub.publish(cmd)
+        if timed:
+            self.timing.lap("publish")
+            self.timing.done()
 
     def fault(self, state, reason: str) -> None:
         self.failed = True

@@ -1,6 +1,7 @@
-"""The simulator's wall-clock timing of a run, in bounded memory: round trips, the work of a
-tick split by part, and (free-running) the deadline misses; written as JSON when a run ends
-(``sim_stats.json``: what ``biped-ros bench`` reads)."""
+"""The wall-clock timing of a run, in bounded memory: the simulator's round trips, the work of
+its tick split by part and (free-running) the deadline misses, and the controller's work of
+a tick split by part; written as JSON when a run ends (``sim_stats.json``,
+``controller_stats.json``: what ``biped-ros bench`` reads)."""
 from __future__ import annotations
 
 import json
@@ -10,6 +11,7 @@ import time
 import numpy as np
 
 PARTS = ("wait_take", "convert", "plant", "records", "markers", "publish")
+CONTROLLER_PARTS = ("wait_take", "convert", "control", "publish")
 
 
 class Stats:
@@ -40,26 +42,20 @@ class Stats:
         return float(np.max(self.samples)) if self.samples else float("nan")
 
 
-class RunTiming:
-    """Timings of one run: ``lap(part)`` ends the part of the tick under way."""
+class Split:
+    """The work of a node's ticks, part by part: ``start()`` when a tick's work begins,
+    ``lap(part)`` ends the part under way, ``done()`` ends the tick."""
 
-    def __init__(self, sim_start: float):
-        self.wall_start = time.monotonic()
-        self.sim_start = sim_start
-        self.round_trip = Stats()         # state published -> its torque received [s]
-        self.tick = Stats()               # the simulator's work of one tick [s]
-        self.period = Stats()             # one state's publication to the next's, within a
-                                          # step (neither one its step's first tick) [s]
-        self.parts = {p: Stats() for p in PARTS}
-        self.markers = Stats()            # one /biped/markers message built and published
-        self.ticks = 0
-        self.misses = 0                   # free-running ticks whose torque was late or missing
-        self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
-        self._t = time.perf_counter()
+    def __init__(self, parts: tuple[str, ...]):
+        self.parts = {p: Stats() for p in parts}
+        # The node's work of one tick [s]: the controller's from its wake-up (``done()``);
+        # the simulator's from its torque's conversion on (its node's ``timed``).
+        self.tick = Stats()
+        self._t = self._t0 = time.perf_counter()
 
     def start(self, at: float | None = None) -> None:
         """A tick's work begins (at the ``time.perf_counter()`` value ``at``, or now)."""
-        self._t = time.perf_counter() if at is None else at
+        self._t = self._t0 = time.perf_counter() if at is None else at
 
     def lap(self, part: str) -> float:
         """End the part of the tick under way; its duration [s]."""
@@ -69,10 +65,33 @@ class RunTiming:
         self._t = now
         return dt
 
+    def done(self) -> None:
+        """The tick's work, from its ``start()``, is over."""
+        self.tick.add(time.perf_counter() - self._t0)
+
+    def medians(self) -> dict:
+        return {"tick_work_us_median": 1e6 * self.tick.median(),
+                **{f"tick_{p}_us_median": 1e6 * s.median() for p, s in self.parts.items()}}
+
+
+class RunTiming(Split):
+    """The simulator's timings of one run."""
+
+    def __init__(self, sim_start: float):
+        super().__init__(PARTS)
+        self.wall_start = time.monotonic()
+        self.sim_start = sim_start
+        self.round_trip = Stats()         # state published -> its torque received [s]
+        self.period = Stats()             # one state's publication to the next's, within a
+                                          # step (neither one its step's first tick) [s]
+        self.markers = Stats()            # one /biped/markers message built and published
+        self.ticks = 0
+        self.misses = 0                   # free-running ticks whose torque was late or missing
+        self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
+
     def stats(self, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> dict:
         wall = time.monotonic() - self.wall_start
-        parts = {f"tick_{p}_us_median": 1e6 * s.median() for p, s in self.parts.items()}
         return {"mode": mode, "scheduling": scheduling,
                 "cpus": sorted(os.sched_getaffinity(0)), "ticks": self.ticks,
                 "sim_seconds": sim_time - self.sim_start,
@@ -80,9 +99,8 @@ class RunTiming:
                 "tick_round_trip_us_median": 1e6 * self.round_trip.median(),
                 "tick_round_trip_us_p90": 1e6 * self.round_trip.percentile(90),
                 "tick_round_trip_us_p99": 1e6 * self.round_trip.percentile(99),
-                "tick_work_us_median": 1e6 * self.tick.median(),
                 "ros_tick_us": 1e6 * self.period.median(),
-                **parts, "markers_publish_us_median": 1e6 * self.markers.median(),
+                **self.medians(), "markers_publish_us_median": 1e6 * self.markers.median(),
                 "markers_every_ticks": markers_every, "deadline_misses": self.misses,
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max()}
@@ -91,9 +109,14 @@ class RunTiming:
               scheduling: str = "") -> str | None:
         """Write the statistics to ``path`` (``scheduling``: how the simulator ran); the
         error's text if that fails."""
-        try:
-            with open(path, "w") as f:
-                json.dump(self.stats(sim_time, markers_every, mode, scheduling), f, indent=2)
-        except OSError as exc:
-            return f"cannot write {path}: {exc.strerror}"
-        return None
+        return write_json(path, self.stats(sim_time, markers_every, mode, scheduling))
+
+
+def write_json(path: str, stats: dict) -> str | None:
+    """Write ``stats`` to ``path``; the error's text if that fails."""
+    try:
+        with open(path, "w") as f:
+            json.dump(stats, f, indent=2)
+    except OSError as exc:
+        return f"cannot write {path}: {exc.strerror}"
+    return None

@@ -105,7 +105,8 @@ def node_parameters(args, scenario: Scenario | None, cond, out: Path) -> dict[st
                          **sensor, **files},
         T.CONTROLLER_NODE: {**{k: v for k, v in files.items() if k == "params_file"},
                             **sensor, "artificial_delay": args.controller_delay,
-                            "artificial_jitter": args.controller_jitter},
+                            "artificial_jitter": args.controller_jitter,
+                            "stats_file": str((out / "controller_stats.json").resolve())},
         T.RECORDER_NODE: {"foxglove_port": args.foxglove or 0},
     }
 

@@ -8,8 +8,10 @@ second node spun every 20 ms). The median round trip is what rclpy and the middl
 per tick on this machine; a lockstep tick cannot be cheaper.
 
     python -m biped_bringup.tools.pingpong echo        # the answering side
-    python -m biped_bringup.tools.pingpong ping N      # N round trips: prints the median [us]
-                                                       # and the fraction over the period
+    python -m biped_bringup.tools.pingpong ping N      # N round trips: prints the median [us],
+                                                       # the fraction over the period, and the
+                                                       # ping's median publish and wake-up to
+                                                       # its answer's callback [us]
 """
 from __future__ import annotations
 
@@ -53,28 +55,35 @@ def echo() -> None:
         pass
 
 
-def ping(n: int, timeout: float = 30.0) -> tuple[float, float]:
-    """The median round trip of ``n`` exchanges after a warm-up [s], and the fraction of
-    them longer than the control period of robot.yaml: the deadline misses of a
-    free-running loop that computed nothing."""
+def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float]:
+    """The median round trip of ``n`` exchanges after a warm-up [s], the fraction of them
+    longer than the control period of robot.yaml (the deadline misses of a free-running
+    loop that computed nothing), and the ping's own median publish and wake-up to its
+    answer's callback (the take) [s]: the parts the simulator's split names alike."""
     from biped_core.params import load_params
     period = 1.0 / load_params().control.control_rate
     hot, cold = _nodes("biped_pingpong_ping")
     pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
     msg = T.STATE.msg_class()
     times: list[float] = []
+    publish: list[float] = []
+    take: list[float] = []
     sent = [0.0]
 
     def send(k: int) -> None:
         msg.step_index = k
         sent[0] = time.perf_counter()
         pub.publish(msg)
+        if k >= WARMUP:
+            publish.append(time.perf_counter() - sent[0])
 
     def answer(reply) -> None:
         if reply.step_index != msg.step_index:
             return
         if reply.step_index >= WARMUP:
-            times.append(time.perf_counter() - sent[0])
+            now = time.perf_counter()
+            times.append(now - sent[0])
+            take.append(now - loop.woke)
         if reply.step_index + 1 >= WARMUP + n:
             loop.finished = True
         else:
@@ -90,7 +99,8 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float]:
     loop.run()
     if len(times) < n:
         raise RuntimeError("no answer from the echo process")
-    return statistics.median(times), sum(t > period for t in times) / len(times)
+    return (statistics.median(times), sum(t > period for t in times) / len(times),
+            statistics.median(publish), statistics.median(take))
 
 
 def main(argv=None) -> int:
@@ -100,8 +110,8 @@ def main(argv=None) -> int:
         if argv and argv[0] == "echo":
             echo()
         else:
-            median, late = ping(int(argv[1]) if len(argv) > 1 else 2000)
-            print(f"{1e6 * median:.1f} {late:.5f}")
+            median, late, publish, take = ping(int(argv[1]) if len(argv) > 1 else 2000)
+            print(f"{1e6 * median:.1f} {late:.5f} {1e6 * publish:.1f} {1e6 * take:.1f}")
     finally:
         rclpy.try_shutdown()
     return 0

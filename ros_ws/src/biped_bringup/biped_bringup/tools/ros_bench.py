@@ -14,7 +14,7 @@ from functools import partial
 from pathlib import Path
 
 from biped_bringup import topics as T
-from biped_bringup.timing import PARTS
+from biped_bringup.timing import CONTROLLER_PARTS, PARTS
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 
@@ -30,7 +30,8 @@ def demo_scenario() -> Path:
 
 def launch_stats(scenario: Path, *extra: str) -> dict:
     """The simulator's statistics (sim_stats.json) of one launch of ``scenario`` (on a free
-    domain the launcher claims itself)."""
+    domain the launcher claims itself), the controller's (controller_stats.json) under
+    ``controller``."""
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
     env["BIPED_QUIET_DOMAIN"] = "1"
     with tempfile.TemporaryDirectory() as tmp:
@@ -40,20 +41,22 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
         if proc.returncode != 0:
             raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}"
                                f"{proc.stderr[-500:]}")
-        return json.loads((Path(tmp) / "sim_stats.json").read_text())
+        stats = json.loads((Path(tmp) / "sim_stats.json").read_text())
+        stats["controller"] = json.loads((Path(tmp) / "controller_stats.json").read_text())
+        return stats
 
 
-def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[float]]:
+def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[dict]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
     normal scheduling), each after a floor measured the same way (its two processes placed
     as the launcher places the simulator and the controller): their statistics and the
-    floors [us]."""
+    floors (``roundtrip_floor``)."""
     from biped_bringup.tools.system import pin_loop
     stats, floors = [], []
     for _ in range(runs):
         cpu, claimed = pin_loop("auto", lockstep=True)      # the CPU a launch would take
         try:
-            floors.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu)[0])
+            floors.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu))
         finally:
             if claimed is not None:
                 claimed.release()       # for the launch to claim
@@ -70,25 +73,36 @@ def ros_bench(runs: int = 3) -> dict:
     from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
     stats, floors = rounds(runs)
     rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
-    unpinned, late = roundtrip_floor()
+    unpinned = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     free = launch_stats(demo_scenario(), "--free-running")
 
     def median(key: str, of: list[dict] = stats) -> float:
         return statistics.median(st[key] for st in of)
 
-    def ratios(of: list[dict], under: list[float]) -> list[float]:
-        return [st["ros_tick_us"] / f for st, f in zip(of, under)]
+    def controller(key: str) -> float:
+        return statistics.median(st["controller"][key] for st in stats)
+
+    def ratios(of: list[dict], under: list[dict]) -> list[float]:
+        return [st["ros_tick_us"] / f["us"] for st, f in zip(of, under)]
+
+    def us(of: list[dict]) -> list[float]:
+        return [f["us"] for f in of]
     return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
-            "ros_roundtrip_floor_us": statistics.median(floors),
+            "ros_roundtrip_floor_us": statistics.median(us(floors)),
             "ros_tick_over_floor": statistics.median(ratios(stats, floors)),
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in stats],
             "ros_tick_us_runs": [st["ros_tick_us"] for st in stats],
-            "ros_roundtrip_floor_us_runs": floors,
+            "ros_roundtrip_floor_us_runs": us(floors),
+            "ros_roundtrip_floor_split_us": {p: statistics.median(f[p] for f in floors)
+                                             for p in ("wait_take", "publish")},
             "ros_tick_over_floor_runs": ratios(stats, floors),
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
+            "ros_controller_work_us": controller("tick_work_us_median"),
+            "ros_controller_split_us": {p: controller(f"tick_{p}_us_median")
+                                        for p in CONTROLLER_PARTS},
             "ros_markers_publish_us": median("markers_publish_us_median"),
             "ros_markers_us_per_tick": median("markers_publish_us_median")
             / stats[0]["markers_every_ticks"],
@@ -96,12 +110,12 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_scheduling": stats[0]["scheduling"],
             "ros_loop_cpus": stats[0]["cpus"],
             "ros_loop_layout": LOOP_LAYOUT,
-            "ros_roundtrip_floor_us_two_cpus": unpinned,
-            "ros_roundtrip_floor_late_fraction": late,
+            "ros_roundtrip_floor_us_two_cpus": unpinned["us"],
+            "ros_roundtrip_floor_late_fraction": unpinned["late_fraction"],
             "ros_lockstep_rtf_realtime": median("real_time_factor", rt_stats),
             "ros_lockstep_rtf_realtime_runs": [st["real_time_factor"] for st in rt_stats],
             "ros_tick_us_realtime_runs": [st["ros_tick_us"] for st in rt_stats],
-            "ros_roundtrip_floor_us_realtime_runs": rt_floors,
+            "ros_roundtrip_floor_us_realtime_runs": us(rt_floors),
             "ros_tick_over_floor_realtime_runs": ratios(rt_stats, rt_floors),
             "ros_scheduling_realtime": rt_stats[0]["scheduling"],
             "ros_free_running_miss_fraction": free["deadline_misses"] / free["ticks"],
@@ -113,15 +127,16 @@ def ros_bench(runs: int = 3) -> dict:
 
 def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
                     loop_cpu: int | None = None,
-                    layout: str | None = None) -> tuple[float, float]:
-    """ros_roundtrip_floor_us: the median round trip of a bare ping-pong between two
-    processes with the lockstep QoS (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0:
-    normal scheduling), placed as the simulator (the ping) and the controller (the echo)
-    with the loop on ``loop_cpu`` in ``layout`` (``system.node_cpus``; None: the launcher's
-    default; ``loop_cpu`` None: wherever the system puts them), the median of ``runs``
-    runs [us]; and the median fraction of round trips longer than the control period (a
-    free-running loop's deadline misses, had it nothing to compute). On a ROS domain of its
-    own."""
+                    layout: str | None = None) -> dict:
+    """ros_roundtrip_floor_us: a bare ping-pong between two processes with the lockstep QoS
+    (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0: normal scheduling), placed as
+    the simulator (the ping) and the controller (the echo) with the loop on ``loop_cpu`` in
+    ``layout`` (``system.node_cpus``; None: the launcher's default; ``loop_cpu`` None:
+    wherever the system puts them), on a ROS domain of its own. The medians over ``runs``
+    runs of: the median round trip (``us``), the fraction of round trips longer than the
+    control period (``late_fraction``: a free-running loop's deadline misses, had it
+    nothing to compute), and the ping's median publish and wake-up to the answer's callback
+    (``publish``, ``wait_take``) [us]."""
     from biped_bringup.tools.domains import claim
     from biped_bringup.tools.system import LOOP_LAYOUT, child_setup, node_cpus, ros_env
 
@@ -143,4 +158,5 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
         echo.terminate()
         echo.wait(10)
         lock.release()
-    return statistics.median(float(o[0]) for o in out), statistics.median(float(o[1]) for o in out)
+    return {key: statistics.median(float(o[i]) for o in out)
+            for i, key in enumerate(("us", "late_fraction", "publish", "wait_take"))}
