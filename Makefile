@@ -54,8 +54,10 @@ test: setup
 	$(ENV) python -m pytest -q -n 2 --dist loadfile -m "not soak and not wall_clock" tests
 	$(ENV) python -m pytest -q -m "wall_clock and not soak" tests
 
-bench: setup
-	$(ENV) biped-ros bench
+# Its standard output is the JSON object alone (the set-up's output goes to stderr).
+bench:
+	@$(MAKE) --no-print-directory setup >&2
+	@$(ENV) biped-ros bench
 
 soak: setup
 	$(ENV) python -m pytest -q -s -m soak -o addopts="" tests/test_soak.py
