@@ -5,6 +5,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -103,6 +104,38 @@ def test_the_controller_times_its_answers_within_the_simulators_round_trip(demo_
         assert 0.0 < work < sim["tick_round_trip_us_median"]
         for part in CONTROLLER_PARTS:
             assert 0.0 < ctl[f"tick_{part}_us_median"] <= work
+
+
+def test_a_tick_that_ended_early_leaves_its_parts_uncounted():
+    """A tick's parts count with the tick (``Split.done``): a state left waiting for its
+    plan, its work cut short, adds nothing to the parts' medians."""
+    from biped_bringup.timing import Split
+    split = Split(("wait_take", "control"))
+    split.start()
+    split.lap("wait_take")                   # ended here: no done()
+    split.start()
+    split.lap("wait_take")
+    split.lap("control")
+    split.done()
+    assert split.tick.n == 1
+    assert split.parts["wait_take"].n == split.parts["control"].n == 1
+    since = time.perf_counter()
+    split.start()
+    split.lap("control")
+    split.done(since=since)
+    assert split.tick.n == 2 and split.parts["wait_take"].n == 1
+    assert split.parts["control"].n == 2
+
+
+def test_the_computation_of_a_tick_is_less_than_the_tick(demo_runs):
+    """The bench's compute bound over a run's own tick: the simulator's conversion and plant
+    step and the controller's conversion and control law (``compute_bound``'s parts) are
+    part of the tick, so they add up to less than it."""
+    from biped_bringup.tools.ros_bench import compute_bound
+    for out in demo_runs:
+        stats = json.loads((out / "sim_stats.json").read_text())
+        stats["controller"] = json.loads((out / "controller_stats.json").read_text())
+        assert 1.0 < compute_bound(stats, {"us": stats["ros_tick_us"]}) < 2.0
 
 
 def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(demo_runs,

@@ -264,7 +264,7 @@ class SimNode(FreeRunning, Node):
         if start:
             self.timing.start()
         work()
-        self.timing.tick.add(time.perf_counter() - t0)
+        self.timing.done(since=t0)
 
     def on_gait_status(self, msg) -> None:
         if msg.run_id == self.run_id:

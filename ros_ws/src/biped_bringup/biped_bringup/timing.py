@@ -44,30 +44,39 @@ class Stats:
 
 class Split:
     """The work of a node's ticks, part by part: ``start()`` when a tick's work begins,
-    ``lap(part)`` ends the part under way, ``done()`` ends the tick."""
+    ``lap(part)`` ends the part under way, ``done()`` ends the tick. A tick's parts count
+    only once it is done: one that ended early (a state left waiting for its plan, a
+    rejected torque) is dropped at the next ``start()``, so the parts' medians are over the
+    ticks of the tick's own median."""
 
     def __init__(self, parts: tuple[str, ...]):
         self.parts = {p: Stats() for p in parts}
-        # The node's work of one tick [s]: the controller's from its wake-up (``done()``);
-        # the simulator's from its torque's conversion on (its node's ``timed``).
+        # The node's work of one tick [s]: the controller's from its wake-up; the
+        # simulator's from its torque's conversion on (``done(since=...)`` in its node).
         self.tick = Stats()
+        self._laps: list[tuple[str, float]] = []
         self._t = self._t0 = time.perf_counter()
 
     def start(self, at: float | None = None) -> None:
         """A tick's work begins (at the ``time.perf_counter()`` value ``at``, or now)."""
         self._t = self._t0 = time.perf_counter() if at is None else at
+        self._laps.clear()
 
     def lap(self, part: str) -> float:
         """End the part of the tick under way; its duration [s]."""
         now = time.perf_counter()
         dt = now - self._t
-        self.parts[part].add(dt)
+        self._laps.append((part, dt))
         self._t = now
         return dt
 
-    def done(self) -> None:
-        """The tick's work, from its ``start()``, is over."""
-        self.tick.add(time.perf_counter() - self._t0)
+    def done(self, since: float | None = None) -> None:
+        """The tick's work, from its ``start()`` (or from the ``time.perf_counter()`` value
+        ``since``), is over: it and its parts count."""
+        self.tick.add(time.perf_counter() - (self._t0 if since is None else since))
+        for part, dt in self._laps:
+            self.parts[part].add(dt)
+        self._laps.clear()
 
     def medians(self) -> dict:
         return {"tick_work_us_median": 1e6 * self.tick.median(),

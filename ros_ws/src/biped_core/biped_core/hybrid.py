@@ -32,7 +32,7 @@ from .integrator import ClosedLoopDOP853
 from .model import NQ, NX, BipedModel, ImpactResult, as_state
 from .modes import SimMode
 from .plant import TickPlant
-from .plants import PlantSpec, make_plant
+from .plants import PlantSpec, make_plant, walks_sampled
 from .records import StepRecord, build_record
 from .sensing import Sensor
 from .settings import StepSettings
@@ -128,8 +128,7 @@ class Simulator:
 
     def require_continuous(self) -> None:
         """InputError unless the plant can be integrated in the continuous mode."""
-        s = self.spec
-        if s.sampled_only or self.sensor.active:
+        if walks_sampled(self.spec, self.sensor.active):
             raise InputError("the MuJoCo engines, a torque delay, saturation, deadline misses "
                              "and measurement noise act at the control rate: use the sampled "
                              "mode "

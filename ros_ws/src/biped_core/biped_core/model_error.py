@@ -25,7 +25,7 @@ from .model import NX
 from .modes import SimMode
 from .parallel import pmap
 from .params import PLANT_KEYS, plant_value
-from .plants import Conditions
+from .plants import Conditions, walks_sampled
 from .robustness import directions, start_task, tally
 
 GROUPS = {"leg_mass": ("m1", "m2"), "leg_length": ("L1", "L2")}
@@ -99,7 +99,7 @@ def point_conditions(params, base: Conditions, point: dict[str, float]) -> Condi
 
 def walk_mode(cond: Conditions, mode: SimMode | None) -> SimMode:
     """The mode a condition needs: sampled for what acts at the control rate."""
-    sampled = cond.plant.sampled_only or cond.noise.active
+    sampled = walks_sampled(cond.plant, cond.noise.active)
     return SimMode(mode) if mode is not None else (SimMode.SAMPLED if sampled
                                                    else SimMode.CONTINUOUS)
 

@@ -141,6 +141,12 @@ def initial_state(x_ref: np.ndarray, perturbation=(), state=()) -> np.ndarray:
     return x0
 
 
+def walks_sampled(plant: PlantSpec, noise_active: bool) -> bool:
+    """Whether a walk must be in the sampled mode: the plant acts at the control rate
+    (``PlantSpec.sampled_only``) or the controller measures with noise, drawn per tick."""
+    return plant.sampled_only or noise_active
+
+
 def make_plant(params: Params, spec: PlantSpec, settings: StepSettings,
                judge: bool = True) -> TickPlant:
     """The plant ``spec`` describes, with the step settings ``settings`` and, with

@@ -64,6 +64,17 @@ def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[dict]]:
     return stats, floors
 
 
+def compute_bound(stats: dict, floor: dict) -> float:
+    """A run's floor with the loop's computation added (the simulator's conversion and
+    plant step, the controller's conversion and control law: their medians), over the
+    floor: the tick over floor of a loop whose only cost over the bare ping-pong were that
+    computation: about the least ``ros_tick_over_floor`` a lockstep loop running this
+    code can reach on this machine, each tick's computation being sequential."""
+    work = sum(stats[f"tick_{p}_us_median"] for p in ("convert", "plant")) + \
+        sum(stats["controller"][f"tick_{p}_us_median"] for p in ("convert", "control"))
+    return (floor["us"] + work) / floor["us"]
+
+
 def ros_bench(runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
     machine is shared), the tick's split, and the tick over a floor measured just before
@@ -97,6 +108,8 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_roundtrip_floor_split_us": {p: statistics.median(f[p] for f in floors)
                                              for p in ("wait_take", "publish")},
             "ros_tick_over_floor_runs": ratios(stats, floors),
+            "ros_tick_over_floor_compute_bound_runs": [compute_bound(st, f)
+                                                       for st, f in zip(stats, floors)],
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
