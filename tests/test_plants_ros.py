@@ -133,6 +133,14 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert stats["scheduling"] == (f"SCHED_FIFO {RT_PRIORITY}" if rosutil.realtime_permitted()
                                    else "SCHED_OTHER")
     assert stats["deadline_misses"] == sum(r["deadline_misses"] for r in rows)
+    # each miss is kept with its step and time (the first MISSES_KEPT), as the steps count them
+    from biped_bringup.timing import MISSES_KEPT
+    assert stats["deadline_misses"] < MISSES_KEPT
+    at = stats["deadline_misses_at"]
+    assert [sum(s == r["step"] for s, _ in at) for r in rows] == \
+        [r["deadline_misses"] for r in rows]
+    assert all(a[1] < b[1] for a, b in zip(at, at[1:]))
+    assert 0.0 <= stats["wake_late_us_median"] <= stats["wake_late_us_max"]
     assert stats["impact_wait_ms_median"] > 0
     assert "deadline misses" in (out / "report" / "steps.md").read_text()
     late = tmp_path / "late"
@@ -141,6 +149,7 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert slow.returncode in (0, 1), slow.stdout + slow.stderr
     slow_stats = json.loads((late / "sim_stats.json").read_text())
     assert slow_stats["deadline_misses"] >= 0.9 * slow_stats["ticks"]
+    assert len(slow_stats["deadline_misses_at"]) == MISSES_KEPT      # bounded
     # every answer is timed, late ones too: the held-back 2 ms show in the round trip, and
     # the controller answered every state (it held the answers back, it did not block)
     assert 2000 <= slow_stats["tick_round_trip_us_median"] < 10000

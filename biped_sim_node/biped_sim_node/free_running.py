@@ -57,7 +57,9 @@ class FreeRunning:
     def on_free_tick(self) -> None:
         """A free-running tick: publish the last tick's state, integrate the next under the
         torque held (a deadline miss without an answer to the previous state by now)."""
-        self.next_tick = max(self.next_tick + self.plant.dt, time.monotonic())
+        now = time.monotonic()
+        self.timing.wake_late.add(now - self.next_tick)
+        self.next_tick = max(self.next_tick + self.plant.dt, now)
         if self.running and self.paused_impact is None and self.armed and \
                 self.outbox is not None:
             self.timed(self.free_tick)
@@ -68,7 +70,7 @@ class FreeRunning:
         out()                                        # the state (or the impact: disarmed)
         if self.running and self.armed and self.paused_impact is None:
             if not fresh:
-                self.timing.misses += 1
+                self.timing.miss(self.plant.step, self.plant.time)
                 self.step_misses += 1
             self.advance(self.last_u)
 

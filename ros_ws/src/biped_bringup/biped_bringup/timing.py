@@ -12,6 +12,7 @@ import numpy as np
 
 PARTS = ("wait_take", "convert", "plant", "records", "markers", "publish")
 CONTROLLER_PARTS = ("wait_take", "convert", "control", "publish")
+MISSES_KEPT = 2000    # free-running: the deadline misses whose step and time are kept
 
 
 class Stats:
@@ -96,7 +97,16 @@ class RunTiming(Split):
         self.markers = Stats()            # one /biped/markers message built and published
         self.ticks = 0
         self.misses = 0                   # free-running ticks whose torque was late or missing
+        self.misses_at: list = []         # the first MISSES_KEPT of them: [step, t_k [s]]
+        self.wake_late = Stats()          # free-running: the wall clock past a tick's
+                                          # deadline when the simulator woke for it [s]
         self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
+
+    def miss(self, step: int, t: float) -> None:
+        """A free-running tick of step ``step`` at plant time ``t`` missed its deadline."""
+        self.misses += 1
+        if len(self.misses_at) < MISSES_KEPT:
+            self.misses_at.append([step, t])
 
     def stats(self, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> dict:
@@ -111,6 +121,10 @@ class RunTiming(Split):
                 "ros_tick_us": 1e6 * self.period.median(),
                 **self.medians(), "markers_publish_us_median": 1e6 * self.markers.median(),
                 "markers_every_ticks": markers_every, "deadline_misses": self.misses,
+                "deadline_misses_at": self.misses_at,
+                "wake_late_us_median": 1e6 * self.wake_late.median(),
+                "wake_late_us_p99": 1e6 * self.wake_late.percentile(99),
+                "wake_late_us_max": 1e6 * self.wake_late.max(),
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max()}
 
