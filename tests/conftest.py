@@ -88,6 +88,7 @@ def demo_runs(tmp_path_factory):
                 out.mkdir(parents=True, exist_ok=True)
                 proc = rosutil.launch(out, extra=("--report",) if i == 0 else ())
                 assert proc.returncode == 0, proc.stdout + proc.stderr
+                (out / "launch.out").write_text(proc.stdout)
             assert rosutil.no_leftover_processes() == []
             (shared / "demo" / "done").write_text("")
     return runs

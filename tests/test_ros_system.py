@@ -127,6 +127,22 @@ def test_a_tick_that_ended_early_leaves_its_parts_uncounted():
     assert split.parts["control"].n == 2
 
 
+def test_the_collectors_pauses_are_counted_per_generation():
+    """``gc_pauses`` counts each collection by generation with its longest pause, and a
+    reset (a run's start) forgets the earlier ones."""
+    import gc
+
+    from biped_bringup.timing import gc_pauses
+    watch = gc_pauses()
+    assert gc_pauses() is watch                 # one per process
+    watch.reset()
+    gc.collect()
+    stats = watch.stats()
+    assert stats["gc_collections"][2] == 1 and stats["gc_pause_us_max"][2] > 0.0
+    watch.reset()
+    assert watch.stats() == {"gc_collections": [0, 0, 0], "gc_pause_us_max": [0.0, 0.0, 0.0]}
+
+
 def test_the_computation_of_a_tick_is_less_than_the_tick(demo_runs):
     """The bench's compute bound over a run's own tick: the simulator's conversion and plant
     step and the controller's conversion and control law (``compute_bound``'s parts) are
@@ -168,13 +184,27 @@ def test_the_lockstep_simulator_has_its_cpu_alone_and_the_others_keep_off_it(dem
     the simulator's CPU); free-running, or with 'none', nothing is pinned; a CPU the
     launcher may not use is refused."""
     from biped_bringup.tools import domains
-    from biped_bringup.tools.system import System, check_loop_cpu, pin_loop
+    from biped_bringup.tools.system import (
+        NO_FREE_CPU,
+        System,
+        check_loop_cpu,
+        loop_placement,
+        pin_loop,
+    )
     from biped_core.errors import InputError
     mine = os.sched_getaffinity(0)
-    cpus = json.loads((demo_runs[0] / "sim_stats.json").read_text())["cpus"]
-    assert cpus == (sorted(mine) if len(mine) < 2 else [cpus[0]]) and cpus[0] in mine
+    for out in demo_runs:           # unpinned only if other runs' loops (tests) held every CPU
+        cpus = json.loads((out / "sim_stats.json").read_text())["cpus"]
+        held = NO_FREE_CPU in (out / "launch.out").read_text()
+        assert cpus == (sorted(mine) if len(mine) < 2 or held else [cpus[0]])
+        assert cpus[0] in mine
     monkeypatch.setattr(domains, "LOCK_DIR", tmp_path / "locks")   # not the live runs' claims
     assert pin_loop("none", True) == (None, None)
+    assert loop_placement("none", None, True, "apart") is None
+    assert loop_placement("auto", None, False, "apart") is None       # free-running
+    assert "on CPU 3," in loop_placement("auto", 3, True, "apart")
+    assert loop_placement("auto", None, True, "apart") == (NO_FREE_CPU if len(mine) > 1
+                                                           else None)
     assert pin_loop("auto", False) == (None, None)
     assert pin_loop(min(mine), False) == (min(mine), None)      # asked for: pinned anyway
     assert check_loop_cpu("auto") == "auto" and check_loop_cpu(min(mine)) == min(mine)

@@ -58,10 +58,12 @@ class FreeRunning:
         """A free-running tick: publish the last tick's state, integrate the next under the
         torque held (a deadline miss without an answer to the previous state by now)."""
         now = time.monotonic()
-        self.timing.wake_late.add(now - self.next_tick)
+        late = now - self.next_tick
         self.next_tick = max(self.next_tick + self.plant.dt, now)
         if self.running and self.paused_impact is None and self.armed and \
                 self.outbox is not None:
+            if self.outbox == self.publish_state:      # not a step's end: its record is
+                self.timing.wake_late.add(late)         # built first, and the clock waits
             self.timed(self.free_tick)
 
     def free_tick(self) -> None:

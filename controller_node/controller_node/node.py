@@ -31,7 +31,7 @@ try:
 
     from biped_bringup import topics as T
     from biped_bringup.nodeutil import declare, run_node
-    from biped_bringup.timing import CONTROLLER_PARTS, Split, write_json
+    from biped_bringup.timing import CONTROLLER_PARTS, Split, gc_pauses, write_json
     from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.control import Controller, Output, compile_kernels
     from biped_core.model import BipedModel
@@ -127,7 +127,8 @@ class ControllerNode(Node):
         """A stop writes the split of the ticks answered so far (``stats_file``)."""
         if self.p.stats_file and self.timing.tick.n:
             error = write_json(self.p.stats_file, {"ticks": self.timing.tick.n,
-                                                   **self.timing.medians()})
+                                                   **self.timing.medians(),
+                                                   **gc_pauses().stats()})
             if error:
                 self.get_logger().error(error)
 

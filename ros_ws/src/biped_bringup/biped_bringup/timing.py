@@ -4,6 +4,7 @@ a tick split by part; written as JSON when a run ends (``sim_stats.json``,
 ``controller_stats.json``: what ``biped-ros bench`` reads)."""
 from __future__ import annotations
 
+import gc
 import json
 import os
 import time
@@ -89,6 +90,7 @@ class RunTiming(Split):
 
     def __init__(self, sim_start: float):
         super().__init__(PARTS)
+        gc_pauses().reset()               # the collector's pauses of this run
         self.wall_start = time.monotonic()
         self.sim_start = sim_start
         self.round_trip = Stats()         # state published -> its torque received [s]
@@ -126,13 +128,49 @@ class RunTiming(Split):
                 "wake_late_us_p99": 1e6 * self.wake_late.percentile(99),
                 "wake_late_us_max": 1e6 * self.wake_late.max(),
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
-                "impact_wait_ms_max": 1e3 * self.impact_wait.max()}
+                "impact_wait_ms_max": 1e3 * self.impact_wait.max(), **gc_pauses().stats()}
 
     def write(self, path: str, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> str | None:
         """Write the statistics to ``path`` (``scheduling``: how the simulator ran); the
         error's text if that fails."""
         return write_json(path, self.stats(sim_time, markers_every, mode, scheduling))
+
+
+class GcPauses:
+    """The cyclic garbage collector's pauses in this process (``gc.callbacks``): the
+    collections of each generation and the longest pause of each [s]. One per process
+    (``gc_pauses()``)."""
+
+    def __init__(self):
+        self.reset()
+        self._t = 0.0
+        gc.callbacks.append(self._on)
+
+    def reset(self) -> None:
+        self.counts, self.longest = [0, 0, 0], [0.0, 0.0, 0.0]
+
+    def _on(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t = time.perf_counter()
+            return
+        g, dt = info["generation"], time.perf_counter() - self._t
+        self.counts[g] += 1
+        self.longest[g] = max(self.longest[g], dt)
+
+    def stats(self) -> dict:
+        return {"gc_collections": list(self.counts),
+                "gc_pause_us_max": [1e6 * t for t in self.longest]}
+
+
+_GC_PAUSES: list[GcPauses] = []
+
+
+def gc_pauses() -> GcPauses:
+    """This process's ``GcPauses``, watching from its first call on."""
+    if not _GC_PAUSES:
+        _GC_PAUSES.append(GcPauses())
+    return _GC_PAUSES[0]
 
 
 def write_json(path: str, stats: dict) -> str | None:

@@ -3,9 +3,11 @@ controller's, and the bench's ping-pong): ``lockstep_node`` holds those topics, 
 ``WaitLoop`` serves them from one persistent wait set."""
 from __future__ import annotations
 
+import gc
 import time
 
 from biped_bringup.nodeutil import on_stop, stop_requested
+from biped_bringup.timing import gc_pauses
 
 COLD_PERIOD = 0.02      # [s] how often the lockstep loop serves the node's other entities
 
@@ -36,7 +38,10 @@ class WaitLoop:
     wake-up, most of a tick's budget. ``node`` (services, timers, parameters, the other
     topics) keeps an executor, spun from the same thread at most every ``cold_period``
     (``COLD_PERIOD`` unless said: a spin costs 0.3-0.6 ms here, as rclpy's executor collects
-    every entity of its nodes again in Python each time).
+    every entity of its nodes again in Python each time). Once due, a spin waits (at most one
+    period) for room: the moment just after the hot path's work, and before a deadline only
+    if the recent spins' peak fits (free-running, a spin in the way of a tick made the
+    tick late: see the README).
     ``deadline()`` (optional) is the monotonic time by which ``on_deadline()`` must run (the
     free-running simulator's next tick)."""
 
@@ -55,7 +60,15 @@ class WaitLoop:
         self.cold_period = cold_period
         self.deadline, self.on_deadline = deadline, on_deadline
         self.woke = time.perf_counter()        # when the last wait returned
+        self.cold_cost = 0.0                   # a cold spin's recent peak duration [s]
         self.finished = False                  # a callback ends the loop by setting it
+
+    def _room(self, worked: bool) -> bool:
+        """Whether the cold work fits now: just after the hot path's work (an answer
+        published, a tick taken: the other process's turn, or the slack before the next
+        deadline) and, with a ``deadline()``, with time for it before that deadline."""
+        return worked and (self.deadline is None or
+                           self.deadline() - time.monotonic() > self.cold_cost)
 
     def _take(self, sub) -> None:
         while True:
@@ -67,12 +80,22 @@ class WaitLoop:
 
     def run(self) -> None:
         ws, guard = self.wait_set, self.stop_guard
+        # What the process made to start (its imports, its nodes) is moved out of the cyclic
+        # collector's reach: a full collection then walks only what the runs make (in a
+        # process like the simulator's 45-49 ms before, under 1 ms after: see the README).
+        gc.collect()
+        gc.freeze()
+        gc_pauses()                            # the collector's pauses from here on
         on_stop.append(guard.trigger)
         next_cold = 0.0
         try:
             while self.context.ok() and not stop_requested() and not self.finished:
                 now = time.monotonic()
-                wake = next_cold if self.deadline is None else min(next_cold, self.deadline())
+                # Once due, the cold work waits for a moment that has room for it (at most
+                # one cold period): it then does not delay what comes next on the hot path.
+                wake = next_cold if now < next_cold else next_cold + self.cold_period
+                if self.deadline is not None:
+                    wake = min(wake, self.deadline())
                 ws.clear_entities()
                 for sub in self.subs:
                     with sub.handle:
@@ -82,15 +105,22 @@ class WaitLoop:
                 ws.wait(max(0, int((wake - now) * 1e9)))
                 self.woke = time.perf_counter()
                 ready = ws.get_ready_entities("subscription")
+                worked = False
                 for sub in self.subs:
                     if sub.handle.pointer in ready:
                         self._take(sub)
+                        worked = True
                 now = time.monotonic()
                 if self.deadline is not None and now >= self.deadline():
                     self.on_deadline()
-                if now >= next_cold:
+                    worked = True
+                if now >= next_cold and (self._room(worked) or now >= next_cold +
+                                         self.cold_period):
+                    t = time.monotonic()
                     self.cold.spin_once(timeout_sec=0.0)
-                    next_cold = time.monotonic() + self.cold_period
+                    now = time.monotonic()
+                    self.cold_cost = max(now - t, 0.9 * self.cold_cost)
+                    next_cold = now + self.cold_period
         finally:
             on_stop.remove(guard.trigger)
             # Release the executor while the context lives: collected after shutdown, it

@@ -163,7 +163,7 @@ def run(args) -> int:
     from biped_bringup.nodeutil import init_rclpy
     from biped_bringup.tools.client import Client, run_scenario
     from biped_bringup.tools.domains import check_domain, claim
-    from biped_bringup.tools.system import LOOP_LAYOUTS, System, loop_priority, pin_loop
+    from biped_bringup.tools.system import System, loop_placement, loop_priority, pin_loop
     from biped_core.mcaplog import empty_log
     scenario, _, cond = check_inputs(args)
     requested = requested_domain(args.domain_id)
@@ -188,8 +188,9 @@ def run(args) -> int:
     if args.domain_id is None and not os.environ.get("BIPED_QUIET_DOMAIN"):
         say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}",
             err=False)
-    if cpu is not None:
-        say(f"biped-ros: {LOOP_LAYOUTS[args.loop_layout].format(cpu=cpu)}", err=False)
+    placement = loop_placement(args.loop_cpu, cpu, lockstep, args.loop_layout)
+    if placement:
+        say(f"biped-ros: {placement}", err=False)
     system = System(out, domain, overrides, record=not args.no_record,
                     rt_priority=loop_priority(args.rt_priority, lockstep), loop_cpu=cpu,
                     loop_layout=args.loop_layout)

@@ -72,6 +72,8 @@ LOOP_LAYOUTS = {          # what the launcher says of each
              "on the others",
     "together": "the 1 kHz loop (simulator and controller) on CPU {cpu}, the other nodes on "
                 "the others"}
+NO_FREE_CPU = ("every CPU is held by another run's 1 kHz loop: this run's nodes are not "
+               "pinned")
 LOOP_NODES = (T.SIM_NODE, T.CONTROLLER_NODE)
 
 
@@ -116,6 +118,17 @@ def pin_loop(choice, lockstep: bool):
         lock = claim_cpu(mine)
         return (lock.domain, lock) if lock is not None else (None, None)
     return choice, None
+
+
+def loop_placement(choice, cpu: int | None, lockstep: bool, layout: str) -> str | None:
+    """What the launcher says of where the 1 kHz loop runs (``pin_loop``'s ``cpu`` for the
+    --loop-cpu ``choice``): its CPU in ``layout``, or that other runs' loops hold every CPU;
+    None where nothing is pinned by design."""
+    if cpu is not None:
+        return LOOP_LAYOUTS[layout].format(cpu=cpu)
+    if choice == "auto" and lockstep and len(os.sched_getaffinity(0)) > 1:
+        return NO_FREE_CPU
+    return None
 
 
 def child_setup(parent: int, nice: int, rt_priority: int, cpus: set[int] | None) -> None:
