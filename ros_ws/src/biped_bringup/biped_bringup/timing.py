@@ -4,6 +4,7 @@ a tick split by part; written as JSON when a run ends (``sim_stats.json``,
 ``controller_stats.json``: what ``biped-ros bench`` reads)."""
 from __future__ import annotations
 
+import functools
 import gc
 import json
 import os
@@ -163,14 +164,10 @@ class GcPauses:
                 "gc_pause_us_max": [1e6 * t for t in self.longest]}
 
 
-_GC_PAUSES: list[GcPauses] = []
-
-
+@functools.cache
 def gc_pauses() -> GcPauses:
     """This process's ``GcPauses``, watching from its first call on."""
-    if not _GC_PAUSES:
-        _GC_PAUSES.append(GcPauses())
-    return _GC_PAUSES[0]
+    return GcPauses()
 
 
 def write_json(path: str, stats: dict) -> str | None:

@@ -63,12 +63,16 @@ class WaitLoop:
         self.cold_cost = 0.0                   # a cold spin's recent peak duration [s]
         self.finished = False                  # a callback ends the loop by setting it
 
-    def _room(self, worked: bool) -> bool:
-        """Whether the cold work fits now: just after the hot path's work (an answer
-        published, a tick taken: the other process's turn, or the slack before the next
-        deadline) and, with a ``deadline()``, with time for it before that deadline."""
-        return worked and (self.deadline is None or
+    def _cold_now(self, worked: bool, now: float, due: float) -> bool:
+        """Whether the cold work, due at ``due``, runs now: when it has room, just after the
+        hot path's work (an answer published, a tick taken: the other process's turn, or the
+        slack before the next deadline) and, with a ``deadline()``, with time for it before
+        that deadline; or when it has waited a whole period for room."""
+        if now < due:
+            return False
+        room = worked and (self.deadline is None or
                            self.deadline() - time.monotonic() > self.cold_cost)
+        return room or now >= due + self.cold_period
 
     def _take(self, sub) -> None:
         while True:
@@ -114,8 +118,7 @@ class WaitLoop:
                 if self.deadline is not None and now >= self.deadline():
                     self.on_deadline()
                     worked = True
-                if now >= next_cold and (self._room(worked) or now >= next_cold +
-                                         self.cold_period):
+                if self._cold_now(worked, now, next_cold):
                     t = time.monotonic()
                     self.cold.spin_once(timeout_sec=0.0)
                     now = time.monotonic()
