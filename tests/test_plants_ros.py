@@ -150,7 +150,9 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert slow.returncode in (0, 1), slow.stdout + slow.stderr
     slow_stats = json.loads((late / "sim_stats.json").read_text())
     assert slow_stats["deadline_misses"] >= 0.9 * slow_stats["ticks"]
-    assert len(slow_stats["deadline_misses_at"]) == MISSES_KEPT      # bounded
+    # kept as they came, up to the bound (the slow walk may fall before it has missed 2000)
+    assert len(slow_stats["deadline_misses_at"]) == min(slow_stats["deadline_misses"],
+                                                        MISSES_KEPT)
     # every answer is timed, late ones too: the held-back 2 ms show in the round trip, and
     # the controller answered every state (it held the answers back, it did not block)
     assert 2000 <= slow_stats["tick_round_trip_us_median"] < 10000

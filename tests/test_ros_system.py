@@ -143,6 +143,17 @@ def test_the_collectors_pauses_are_counted_per_generation():
     assert watch.stats() == {"gc_collections": [0, 0, 0], "gc_pause_us_max": [0.0, 0.0, 0.0]}
 
 
+def test_the_kept_deadline_misses_are_bounded():
+    """Every miss is counted, but only the first ``MISSES_KEPT`` keep their step and time, so a
+    run that misses every tick for hours holds a bounded list."""
+    from biped_bringup.timing import MISSES_KEPT, RunTiming
+    timing = RunTiming(sim_start=0.0)
+    for k in range(MISSES_KEPT + 500):
+        timing.miss(1 + k // 1000, 1e-3 * k)
+    assert timing.misses == MISSES_KEPT + 500 and len(timing.misses_at) == MISSES_KEPT
+    assert timing.misses_at[0] == [1, 0.0] and timing.misses_at[-1] == [2, 1e-3 * (MISSES_KEPT - 1)]
+
+
 def test_the_computation_of_a_tick_is_less_than_the_tick(demo_runs):
     """The bench's compute bound over a run's own tick: the simulator's conversion and plant
     step and the controller's conversion and control law (``compute_bound``'s parts) are
