@@ -154,6 +154,20 @@ def test_the_kept_deadline_misses_are_bounded():
     assert timing.misses_at[0] == [1, 0.0] and timing.misses_at[-1] == [2, 1e-3 * (MISSES_KEPT - 1)]
 
 
+def test_the_latest_wake_up_is_kept_with_its_tick():
+    """The simulator's worst lateness is every tick's maximum, with its step and time, even
+    when the median's bounded samples have dropped that tick (a 69 ms stall among 10 000
+    ticks of 10 us)."""
+    from biped_bringup.timing import RunTiming
+    timing = RunTiming(sim_start=0.0)
+    for k in range(10_000):
+        timing.woke_late(0.069 if k == 1 else 1e-5, 1 + k // 1000, 1e-3 * k)
+    assert max(timing.wake_late.samples) < 0.069            # the sampling dropped it
+    stats = timing.stats(10.0, 25, "free-running")
+    assert stats["wake_late_us_max"] == pytest.approx(69_000.0)
+    assert stats["wake_late_max_at"] == [1, 1e-3] and stats["wake_late_us_median"] < 11.0
+
+
 def test_the_computation_of_a_tick_is_less_than_the_tick(demo_runs):
     """The bench's compute bound over a run's own tick: the simulator's conversion and plant
     step and the controller's conversion and control law (``compute_bound``'s parts) are

@@ -63,7 +63,8 @@ class FreeRunning:
         if self.running and self.paused_impact is None and self.armed and \
                 self.outbox is not None:
             if self.outbox == self.publish_state:      # not a step's end: its record is
-                self.timing.wake_late.add(late)         # built first, and the clock waits
+                self.timing.woke_late(late, self.plant.step,    # built first, and the
+                                      self.plant.time)               # clock waits
             self.timed(self.free_tick)
 
     def free_tick(self) -> None:

@@ -103,6 +103,8 @@ class RunTiming(Split):
         self.misses_at: list = []         # the first MISSES_KEPT of them: [step, t_k [s]]
         self.wake_late = Stats()          # free-running: the wall clock past a tick's
                                           # deadline when the simulator woke for it [s]
+        self.worst = (0.0, None)          # the latest-woken of those ticks: (lateness [s],
+                                          # [step, t_k [s]] of its tick)
         self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
 
     def miss(self, step: int, t: float) -> None:
@@ -110,6 +112,13 @@ class RunTiming(Split):
         self.misses += 1
         if len(self.misses_at) < MISSES_KEPT:
             self.misses_at.append([step, t])
+
+    def woke_late(self, late: float, step: int, t: float) -> None:
+        """A free-running tick of step ``step`` at plant time ``t`` was woken for ``late``
+        seconds past its deadline (the one woken latest is kept, with its tick)."""
+        self.wake_late.add(late)
+        if late > self.worst[0]:
+            self.worst = (late, [step, t])
 
     def stats(self, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> dict:
@@ -127,7 +136,9 @@ class RunTiming(Split):
                 "deadline_misses_at": self.misses_at,
                 "wake_late_us_median": 1e6 * self.wake_late.median(),
                 "wake_late_us_p99": 1e6 * self.wake_late.percentile(99),
-                "wake_late_us_max": 1e6 * self.wake_late.max(),
+                # every tick's, not only the samples the median keeps
+                "wake_late_us_max": 1e6 * self.worst[0] if self.wake_late.n else float("nan"),
+                "wake_late_max_at": self.worst[1],
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max(), **gc_pauses().stats()}
 
