@@ -181,20 +181,29 @@ def test_the_computation_of_a_tick_is_less_than_the_tick(demo_runs):
 
 def test_the_demo_runs_at_normal_priority_and_a_refused_real_time_node_is_named(demo_runs,
                                                                                tmp_path):
-    """By default the simulator runs at normal priority; a node that asked for SCHED_FIFO
-    and runs without it is named, the recorder never asks."""
+    """By default the simulator runs at normal priority. Asked for, SCHED_FIFO comes once
+    the nodes are ready (``make_realtime``), to every node but the recorder, and a node
+    that then runs without it is named."""
     from biped_bringup.tools.system import RT_PRIORITY, System
     assert json.loads((demo_runs[0] / "sim_stats.json").read_text())["scheduling"] == \
         "SCHED_OTHER"
-    system = System(tmp_path, 0, {}, rt_priority=RT_PRIORITY)
+    system = System(tmp_path, 0, {}, rt_priority=0)
     system.procs = {name: subprocess.Popen(["sleep", "30"])
                     for name in ("controller_node", "biped_recorder")}
     try:
+        assert system.make_realtime() == []
         assert system.scheduling() == {"controller_node": "SCHED_OTHER",
                                        "biped_recorder": "SCHED_OTHER"}
-        assert system.realtime_refused() == ["controller_node"]
-        system.rt_priority = 0
-        assert system.realtime_refused() == []
+        system.rt_priority = 100                 # no such priority: refused on any machine
+        assert system.make_realtime() == ["controller_node"]
+        system.rt_priority = RT_PRIORITY
+        refused = system.make_realtime()
+        assert system.scheduling()["biped_recorder"] == "SCHED_OTHER"        # never asks
+        if rosutil.realtime_permitted():
+            assert refused == [] and \
+                system.scheduling()["controller_node"] == f"SCHED_FIFO {RT_PRIORITY}"
+        else:
+            assert refused == ["controller_node"]
     finally:
         for proc in system.procs.values():
             proc.kill()

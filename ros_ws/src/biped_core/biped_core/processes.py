@@ -123,14 +123,22 @@ def die_with_parent(parent: int) -> None:
         os._exit(0)
 
 
-def realtime(priority: int) -> bool:
-    """Put this process under the real-time scheduler (SCHED_FIFO at ``priority``; the
-    threads it starts from now on inherit it), where the system permits it (root,
-    CAP_SYS_NICE, or an rtprio limit: ``ulimit -r``); False where it does not."""
+def realtime(priority: int, pid: int = 0) -> bool:
+    """Put every thread of process ``pid`` (0: this one) under the real-time scheduler
+    (SCHED_FIFO at ``priority``; the threads they start from now on inherit it), where the
+    system permits it (root, CAP_SYS_NICE, or an rtprio limit: ``ulimit -r``); False where
+    it does not."""
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        threads = os.listdir(f"/proc/{pid or 'self'}/task")
     except OSError:
         return False
+    for tid in threads:
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        except ProcessLookupError:          # a thread that has ended since
+            continue
+        except OSError:
+            return False
     return True
 
 

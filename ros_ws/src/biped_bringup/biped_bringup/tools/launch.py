@@ -200,7 +200,7 @@ def run(args) -> int:
     try:
         system.start()
         client.wait_ready(system)
-        refused = system.realtime_refused()
+        refused = system.make_realtime()
         if refused:
             say(f"biped-ros: real-time scheduling is not permitted here (SCHED_FIFO needs root, "
                 f"CAP_SYS_NICE or an rtprio limit, ulimit -r): {', '.join(refused)} run at "

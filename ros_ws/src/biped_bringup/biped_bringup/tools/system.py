@@ -220,7 +220,9 @@ class System:
             cmd = [str(executable(pkg, name)), "--ros-args", "--params-file", str(cfg),
                    *_param_args(params)]
             env[STACK_FILE_ENV] = str(self.stack_path(name))
-            nice, rt = (RECORDER_NICE, 0) if name == T.RECORDER_NODE else (0, self.rt_priority)
+            # Real-time only once ready (``make_realtime``): their start-up (imports, kernels)
+            # under SCHED_FIFO held both CPUs for ~3 s here, the rest of the machine starved.
+            nice = RECORDER_NICE if name == T.RECORDER_NODE else 0
             with open(self.out_dir / "logs" / f"{name}.log", "wb") as log:
                 # A session of its own: Ctrl-C in the terminal reaches the launcher only,
                 # which then stops the children in order (the recorder last, so it sees
@@ -229,17 +231,22 @@ class System:
                                                     stderr=subprocess.STDOUT,
                                                     start_new_session=True,
                                                     preexec_fn=partial(child_setup,
-                                                                       os.getpid(), nice, rt,
+                                                                       os.getpid(), nice, 0,
                                                                        self.cpus(name)))
 
     def scheduling(self) -> dict[str, str]:
         """How each running child is scheduled ('SCHED_FIFO 20', 'SCHED_OTHER')."""
         return {n: scheduling(p.pid) for n, p in self.procs.items() if p.poll() is None}
 
-    def realtime_refused(self) -> list[str]:
-        """The nodes that asked for SCHED_FIFO and run without it (not permitted here)."""
+    def make_realtime(self) -> list[str]:
+        """Once the nodes are ready: every thread of each node but the recorder under
+        SCHED_FIFO at ``rt_priority`` (0: none); the nodes that then run without it (not
+        permitted here)."""
         if not self.rt_priority:
             return []
+        for name, proc in self.procs.items():
+            if name != T.RECORDER_NODE:
+                realtime(self.rt_priority, proc.pid)
         return [n for n, s in self.scheduling().items()
                 if n != T.RECORDER_NODE and not s.startswith("SCHED_FIFO")]
 
