@@ -143,6 +143,7 @@ def test_free_running_walks_the_demo_and_counts_its_deadline_misses(tmp_path):
     assert 0.0 <= stats["wake_late_us_median"] <= stats["wake_late_us_max"]
     assert stats["wake_late_max_at"][0] in {r["step"] for r in rows}    # the worst, with its tick
     assert len(stats["gc_collections"]) == len(stats["gc_pause_us_max"]) == 3
+    assert stats["major_page_faults"] >= 0
     assert stats["impact_wait_ms_median"] > 0
     assert "deadline misses" in (out / "report" / "steps.md").read_text()
     late = tmp_path / "late"

@@ -143,6 +143,23 @@ def test_the_collectors_pauses_are_counted_per_generation():
     assert watch.stats() == {"gc_collections": [0, 0, 0], "gc_pause_us_max": [0.0, 0.0, 0.0]}
 
 
+def test_a_page_read_from_disk_is_counted_as_a_major_fault(tmp_path):
+    """``Split.faults`` counts the process's major page faults since the split began: a
+    page of a file dropped from the page cache, read through a mapping, is one."""
+    import mmap
+
+    from biped_bringup.timing import CONTROLLER_PARTS, Split
+    path = tmp_path / "pages"
+    path.write_bytes(os.urandom(1 << 20))
+    with open(path, "rb") as f:
+        os.fsync(f.fileno())
+        os.posix_fadvise(f.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
+        split = Split(CONTROLLER_PARTS)
+        with mmap.mmap(f.fileno(), 0, prot=mmap.PROT_READ) as pages:
+            sum(pages[i] for i in range(0, len(pages), mmap.PAGESIZE))
+    assert split.faults() >= 1
+
+
 def test_the_kept_deadline_misses_are_bounded():
     """Every miss is counted, but only the first ``MISSES_KEPT`` keep their step and time, so a
     run that misses every tick for hours holds a bounded list."""

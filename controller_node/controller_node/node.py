@@ -128,6 +128,7 @@ class ControllerNode(Node):
         if self.p.stats_file and self.timing.tick.n:
             error = write_json(self.p.stats_file, {"ticks": self.timing.tick.n,
                                                    **self.timing.medians(),
+                                                   "major_page_faults": self.timing.faults(),
                                                    **gc_pauses().stats()})
             if error:
                 self.get_logger().error(error)

@@ -8,6 +8,7 @@ import functools
 import gc
 import json
 import os
+import resource
 import time
 
 import numpy as np
@@ -45,6 +46,11 @@ class Stats:
         return float(np.max(self.samples)) if self.samples else float("nan")
 
 
+def major_faults() -> int:
+    """This process's major page faults so far."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_majflt
+
+
 class Split:
     """The work of a node's ticks, part by part: ``start()`` when a tick's work begins,
     ``lap(part)`` ends the part under way, ``done()`` ends the tick. A tick's parts count
@@ -59,6 +65,12 @@ class Split:
         self.tick = Stats()
         self._laps: list[tuple[str, float]] = []
         self._t = self._t0 = time.perf_counter()
+        self._faults = major_faults()
+
+    def faults(self) -> int:
+        """The process's major page faults since this split began (each a page read from
+        disk while the process waited)."""
+        return major_faults() - self._faults
 
     def start(self, at: float | None = None) -> None:
         """A tick's work begins (at the ``time.perf_counter()`` value ``at``, or now)."""
@@ -140,7 +152,8 @@ class RunTiming(Split):
                 "wake_late_us_max": 1e6 * self.worst[0] if self.wake_late.n else float("nan"),
                 "wake_late_max_at": self.worst[1],
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
-                "impact_wait_ms_max": 1e3 * self.impact_wait.max(), **gc_pauses().stats()}
+                "impact_wait_ms_max": 1e3 * self.impact_wait.max(),
+                "major_page_faults": self.faults(), **gc_pauses().stats()}
 
     def write(self, path: str, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> str | None:
