@@ -28,6 +28,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from biped_bringup.timing import freeze_start_up
 from biped_core.errors import BipedError
 from biped_core.processes import STOP_SIGNALS
 
@@ -229,6 +230,9 @@ def run_node(factory: Callable[[], "rclpy.node.Node"], name: str, args=None) -> 
             profiler.enable()
         loop = getattr(node, "wait_loop", None)
         if loop is None:
+            # the gait manager and the recorder: out of the collector's way as the loops are
+            # (a full collection under SCHED_FIFO would hold a CPU for tens of ms)
+            freeze_start_up()
             spin(node)
         else:
             loop().run()

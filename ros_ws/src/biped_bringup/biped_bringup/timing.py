@@ -46,6 +46,16 @@ class Stats:
         return float(np.max(self.samples)) if self.samples else float("nan")
 
 
+def freeze_start_up() -> None:
+    """Move what the process made to start (its imports, its nodes) out of the cyclic
+    collector's reach, and count the collector's pauses from here on: a full collection
+    then walks only what the runs make (in a process like the simulator's 45-49 ms before,
+    under 1 ms after: see the README)."""
+    gc.collect()
+    gc.freeze()
+    gc_pauses()
+
+
 def major_faults() -> int:
     """This process's major page faults so far."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_majflt

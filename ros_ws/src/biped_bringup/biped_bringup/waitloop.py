@@ -3,11 +3,10 @@ controller's, and the bench's ping-pong): ``lockstep_node`` holds those topics, 
 ``WaitLoop`` serves them from one persistent wait set."""
 from __future__ import annotations
 
-import gc
 import time
 
 from biped_bringup.nodeutil import on_stop, stop_requested
-from biped_bringup.timing import gc_pauses
+from biped_bringup.timing import freeze_start_up
 
 COLD_PERIOD = 0.02      # [s] how often the lockstep loop serves the node's other entities
 
@@ -84,12 +83,7 @@ class WaitLoop:
 
     def run(self) -> None:
         ws, guard = self.wait_set, self.stop_guard
-        # What the process made to start (its imports, its nodes) is moved out of the cyclic
-        # collector's reach: a full collection then walks only what the runs make (in a
-        # process like the simulator's 45-49 ms before, under 1 ms after: see the README).
-        gc.collect()
-        gc.freeze()
-        gc_pauses()                            # the collector's pauses from here on
+        freeze_start_up()
         on_stop.append(guard.trigger)
         next_cold = 0.0
         try:
