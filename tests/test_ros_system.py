@@ -143,15 +143,30 @@ def test_the_collectors_pauses_are_counted_per_generation():
     assert watch.stats() == {"gc_collections": [0, 0, 0], "gc_pause_us_max": [0.0, 0.0, 0.0]}
 
 
+def _on_disk(path) -> bool:
+    """Whether ``path`` lies on a disk-backed file system (not tmpfs or ramfs)."""
+    path = os.path.realpath(path)
+    with open("/proc/mounts") as f:
+        mounts = [line.split()[1:3] for line in f]
+    fs = max(((m, t) for m, t in mounts if path == m or path.startswith(m.rstrip("/") + "/")),
+             key=lambda mt: len(mt[0]))[1]
+    return fs not in ("tmpfs", "ramfs")
+
+
 def test_a_page_read_from_disk_is_counted_as_a_major_fault(tmp_path):
     """``Split.faults`` counts the process's major page faults since the split began: a
     page of a file dropped from the page cache, read through a mapping, is one."""
     import mmap
+    import tempfile
 
     from biped_bringup.timing import CONTROLLER_PARTS, Split
-    path = tmp_path / "pages"
-    path.write_bytes(os.urandom(1 << 20))
-    with open(path, "rb") as f:
+    where = next((d for d in (tmp_path, os.path.dirname(os.path.dirname(__file__)))
+                  if _on_disk(d)), None)
+    if where is None:
+        pytest.skip("no disk-backed directory to read a page from")
+    with tempfile.TemporaryFile(dir=where) as f:
+        f.write(os.urandom(1 << 20))
+        f.flush()
         os.fsync(f.fileno())
         os.posix_fadvise(f.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
         split = Split(CONTROLLER_PARTS)
