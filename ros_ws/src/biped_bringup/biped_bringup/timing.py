@@ -20,13 +20,16 @@ MISSES_KEPT = 2000    # free-running: the deadline misses whose step and time ar
 
 class Stats:
     """A running median of timings in bounded memory: the samples of the run so far, kept
-    at most ``cap`` (every other one dropped when full)."""
+    at most ``cap`` (every other one dropped when full); the maximum is every value's."""
 
     def __init__(self, cap: int = 4096):
         self.cap, self.samples, self.n, self.stride, self._skip = cap, [], 0, 1, 0
+        self.peak = float("-inf")
 
     def add(self, v: float) -> None:
         self.n += 1
+        if v > self.peak:
+            self.peak = v
         self._skip += 1
         if self._skip < self.stride:
             return
@@ -43,7 +46,7 @@ class Stats:
         return float(np.percentile(self.samples, q)) if self.samples else float("nan")
 
     def max(self) -> float:
-        return float(np.max(self.samples)) if self.samples else float("nan")
+        return self.peak if self.n else float("nan")
 
 
 def freeze_start_up() -> None:
@@ -125,8 +128,7 @@ class RunTiming(Split):
         self.misses_at: list = []         # the first MISSES_KEPT of them: [step, t_k [s]]
         self.wake_late = Stats()          # free-running: the wall clock past a tick's
                                           # deadline when the simulator woke for it [s]
-        self.worst = (0.0, None)          # the latest-woken of those ticks: (lateness [s],
-                                          # [step, t_k [s]] of its tick)
+        self.worst_at = None              # [step, t_k [s]] of the latest-woken of them
         self.impact_wait = Stats()        # free-running: an impact to its next step's torque [s]
 
     def miss(self, step: int, t: float) -> None:
@@ -137,10 +139,10 @@ class RunTiming(Split):
 
     def woke_late(self, late: float, step: int, t: float) -> None:
         """A free-running tick of step ``step`` at plant time ``t`` was woken for ``late``
-        seconds past its deadline (the one woken latest is kept, with its tick)."""
+        seconds past its deadline (the tick woken latest is kept)."""
+        if late > self.wake_late.peak:
+            self.worst_at = [step, t]
         self.wake_late.add(late)
-        if late > self.worst[0]:
-            self.worst = (late, [step, t])
 
     def stats(self, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> dict:
@@ -158,9 +160,8 @@ class RunTiming(Split):
                 "deadline_misses_at": self.misses_at,
                 "wake_late_us_median": 1e6 * self.wake_late.median(),
                 "wake_late_us_p99": 1e6 * self.wake_late.percentile(99),
-                # every tick's, not only the samples the median keeps
-                "wake_late_us_max": 1e6 * self.worst[0] if self.wake_late.n else float("nan"),
-                "wake_late_max_at": self.worst[1],
+                "wake_late_us_max": 1e6 * self.wake_late.max(),
+                "wake_late_max_at": self.worst_at,
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max(),
                 "major_page_faults": self.faults(), **gc_pauses().stats()}
