@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import statistics
 import subprocess
 import time
 
@@ -104,6 +105,63 @@ def test_the_controller_times_its_answers_within_the_simulators_round_trip(demo_
         assert 0.0 < work < sim["tick_round_trip_us_median"]
         for part in CONTROLLER_PARTS:
             assert 0.0 < ctl[f"tick_{part}_us_median"] <= work
+
+
+def test_each_loop_node_counts_its_middleware_event_threads_wakeups(demo_runs):
+    """Both loop nodes report the wake-ups of Fast DDS's event thread per tick: every reliable
+    write wakes it (to reschedule the writer's heartbeat), so at least about one a tick."""
+    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        pytest.skip("the event thread counted is Fast DDS's")
+    from biped_bringup.tools.ros_bench import event_thread_wakeups
+    runs = []
+    for out in demo_runs:
+        sim = json.loads((out / "sim_stats.json").read_text())
+        sim["controller"] = json.loads((out / "controller_stats.json").read_text())
+        for stats in (sim, sim["controller"]):
+            assert 0.5 < stats["event_thread_wakeups_per_tick"] < 50.0
+        runs.append(sim)
+    # the bench's medians over the runs, a floor that did not count left out
+    got = event_thread_wakeups(runs, [{"event_thread_wakeups": 3.5},
+                                      {"event_thread_wakeups": None}])
+    assert got == {"simulator": statistics.median(r["event_thread_wakeups_per_tick"]
+                                                  for r in runs),
+                   "controller": statistics.median(r["controller"]
+                                                   ["event_thread_wakeups_per_tick"]
+                                                   for r in runs),
+                   "floor_ping": 3.5}
+
+
+def test_a_threads_wakeups_are_counted_by_its_name():
+    """``thread_wakeups`` adds up the voluntary context switches of this process's threads
+    whose name begins with the prefix: a thread named so that sleeps 30 times wakes 30 times
+    more; a name no thread has gives None."""
+    import threading
+
+    from biped_bringup.timing import thread_wakeups, wakeups_per_tick
+    named, go, done = threading.Event(), threading.Event(), threading.Event()
+
+    def sleeper():
+        with open(f"/proc/self/task/{threading.get_native_id()}/comm", "w") as f:
+            f.write("biped.wake")
+        named.set()
+        go.wait()
+        for _ in range(30):
+            time.sleep(0.001)
+        done.set()
+        go.clear()
+        go.wait(5)                      # alive until counted
+    t = threading.Thread(target=sleeper, daemon=True)
+    t.start()
+    assert named.wait(5)
+    before = thread_wakeups("biped.wake")
+    go.set()
+    assert done.wait(5)
+    after, rate = thread_wakeups("biped.wake"), wakeups_per_tick(before, 30, "biped.wake")
+    go.set()
+    t.join(5)
+    assert before is not None and after - before >= 30 and rate >= 1.0
+    assert thread_wakeups("biped.no-such-thread") is None
+    assert wakeups_per_tick(None, 30) is None
 
 
 def test_a_tick_that_ended_early_leaves_its_parts_uncounted():
@@ -315,6 +373,8 @@ def test_the_bench_floor_is_a_ping_pong_placed_as_the_launcher_places_the_loop(m
         assert 0.0 < floor["us"] < 50_000.0 and 0.0 <= floor["late_fraction"] <= 1.0
         # the ping's publish and its wake-up to the answer's callback lie within a round trip
         assert 0.0 < floor["publish"] + floor["wait_take"] < floor["us"]
+        if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+            assert floor["event_thread_wakeups"] > 0.5     # about one a write at least
     assert placed == [(node, cpu, layout) for layout in system.LOOP_LAYOUTS
                       for node in ("controller_node", "biped_sim_node")]
 

@@ -129,6 +129,8 @@ class ControllerNode(Node):
             error = write_json(self.p.stats_file, {"ticks": self.timing.tick.n,
                                                    **self.timing.medians(),
                                                    "major_page_faults": self.timing.faults(),
+                                                   "event_thread_wakeups_per_tick":
+                                                       self.timing.event_wakeups(),
                                                    **gc_pauses().stats()})
             if error:
                 self.get_logger().error(error)

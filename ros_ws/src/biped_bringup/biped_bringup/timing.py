@@ -16,6 +16,10 @@ import numpy as np
 PARTS = ("wait_take", "convert", "plant", "records", "markers", "publish")
 CONTROLLER_PARTS = ("wait_take", "convert", "control", "publish")
 MISSES_KEPT = 2000    # free-running: the deadline misses whose step and time are kept
+# Fast DDS's timed-events thread, by the name the kernel shows for it: every reliable write
+# wakes it to reschedule the writer's heartbeat, and on a pinned loop it then preempts the
+# publisher (see the README's Performance section).
+EVENT_THREAD = "dds.ev"
 
 
 class Stats:
@@ -64,6 +68,38 @@ def major_faults() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_majflt
 
 
+def thread_wakeups(prefix: str = EVENT_THREAD) -> int | None:
+    """The voluntary context switches so far of this process's threads whose name begins with
+    ``prefix`` (each a wake-up after a wait), from /proc; None if no such thread (another
+    middleware) or no /proc."""
+    total, seen = 0, False
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return None
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as f:
+                if not f.read().startswith(prefix):
+                    continue
+            with open(f"/proc/self/task/{tid}/status") as f:
+                for line in f:
+                    if line.startswith("voluntary_ctxt_switches:"):
+                        total, seen = total + int(line.split()[1]), True
+        except OSError:                 # the thread ended meanwhile
+            continue
+    return total if seen else None
+
+
+def wakeups_per_tick(since: int | None, ticks: int, prefix: str = EVENT_THREAD) -> float | None:
+    """The wake-ups of the threads ``prefix`` names (``thread_wakeups``) since their count
+    ``since``, per tick of ``ticks`` (None if not counted)."""
+    now = thread_wakeups(prefix)
+    if since is None or now is None or ticks <= 0:
+        return None
+    return (now - since) / ticks
+
+
 class Split:
     """The work of a node's ticks, part by part: ``start()`` when a tick's work begins,
     ``lap(part)`` ends the part under way, ``done()`` ends the tick. A tick's parts count
@@ -79,6 +115,11 @@ class Split:
         self._laps: list[tuple[str, float]] = []
         self._t = self._t0 = time.perf_counter()
         self._faults = major_faults()
+        self._wakeups = thread_wakeups()
+
+    def event_wakeups(self) -> float | None:
+        """The middleware's event thread's wake-ups per tick done since this split began."""
+        return wakeups_per_tick(self._wakeups, self.tick.n)
 
     def faults(self) -> int:
         """The process's major page faults since this split began (each a page read from
@@ -164,7 +205,9 @@ class RunTiming(Split):
                 "wake_late_max_at": self.worst_at,
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max(),
-                "major_page_faults": self.faults(), **gc_pauses().stats()}
+                "major_page_faults": self.faults(),
+                "event_thread_wakeups_per_tick": wakeups_per_tick(self._wakeups, self.ticks),
+                **gc_pauses().stats()}
 
     def write(self, path: str, sim_time: float, markers_every: int, mode: str,
               scheduling: str = "") -> str | None:

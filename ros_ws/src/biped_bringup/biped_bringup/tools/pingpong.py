@@ -9,9 +9,11 @@ per tick on this machine; a lockstep tick cannot be cheaper.
 
     python -m biped_bringup.tools.pingpong echo        # the answering side
     python -m biped_bringup.tools.pingpong ping N      # N round trips: prints the median [us],
-                                                       # the fraction over the period, and the
+                                                       # the fraction over the period, the
                                                        # ping's median publish and wake-up to
-                                                       # its answer's callback [us]
+                                                       # its answer's callback [us], and its
+                                                       # middleware event thread's wake-ups
+                                                       # per round trip (-1: not counted)
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import rclpy
 
 from biped_bringup import topics as T
 from biped_bringup.nodeutil import init_rclpy
+from biped_bringup.timing import thread_wakeups, wakeups_per_tick
 from biped_bringup.waitloop import WaitLoop, lockstep_node
 
 PING = "/biped_pingpong/state"
@@ -55,11 +58,13 @@ def echo() -> None:
         pass
 
 
-def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float]:
+def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float, float | None]:
     """The median round trip of ``n`` exchanges after a warm-up [s], the fraction of them
     longer than the control period of robot.yaml (the deadline misses of a free-running
-    loop that computed nothing), and the ping's own median publish and wake-up to its
-    answer's callback (the take) [s]: the parts the simulator's split names alike."""
+    loop that computed nothing), the ping's own median publish and wake-up to its
+    answer's callback (the take) [s]: the parts the simulator's split names alike; and the
+    ping's middleware event thread's wake-ups per exchange (``timing.thread_wakeups``; None
+    if not counted), as the nodes count theirs per tick."""
     from biped_core.params import load_params
     period = 1.0 / load_params().control.control_rate
     hot, cold = _nodes("biped_pingpong_ping")
@@ -69,8 +74,11 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float]:
     publish: list[float] = []
     take: list[float] = []
     sent = [0.0]
+    wakeups = [None]
 
     def send(k: int) -> None:
+        if k == WARMUP:
+            wakeups[0] = thread_wakeups()
         msg.step_index = k
         sent[0] = time.perf_counter()
         pub.publish(msg)
@@ -100,7 +108,8 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float]:
     if len(times) < n:
         raise RuntimeError("no answer from the echo process")
     return (statistics.median(times), sum(t > period for t in times) / len(times),
-            statistics.median(publish), statistics.median(take))
+            statistics.median(publish), statistics.median(take),
+            wakeups_per_tick(wakeups[0], len(times)))
 
 
 def main(argv=None) -> int:
@@ -110,8 +119,9 @@ def main(argv=None) -> int:
         if argv and argv[0] == "echo":
             echo()
         else:
-            median, late, publish, take = ping(int(argv[1]) if len(argv) > 1 else 2000)
-            print(f"{1e6 * median:.1f} {late:.5f} {1e6 * publish:.1f} {1e6 * take:.1f}")
+            median, late, publish, take, wakeups = ping(int(argv[1]) if len(argv) > 1 else 2000)
+            print(f"{1e6 * median:.1f} {late:.5f} {1e6 * publish:.1f} {1e6 * take:.1f} "
+                  f"{-1.0 if wakeups is None else wakeups:.3f}")
     finally:
         rclpy.try_shutdown()
     return 0

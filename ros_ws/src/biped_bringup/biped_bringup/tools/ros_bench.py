@@ -116,6 +116,7 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_controller_work_us": controller("tick_work_us_median"),
             "ros_controller_split_us": {p: controller(f"tick_{p}_us_median")
                                         for p in CONTROLLER_PARTS},
+            "ros_event_thread_wakeups_per_tick": event_thread_wakeups(stats, floors),
             "ros_markers_publish_us": median("markers_publish_us_median"),
             "ros_markers_us_per_tick": median("markers_publish_us_median")
             / stats[0]["markers_every_ticks"],
@@ -138,6 +139,19 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_tick_us_mujoco": mj["ros_tick_us"]}
 
 
+def event_thread_wakeups(stats: list[dict], floors: list[dict]) -> dict:
+    """The middleware event thread's wake-ups per tick of the simulator and of the
+    controller, and per round trip of the floor's ping (medians over the runs; None where not
+    counted): each wake-up on a pinned loop preempts the publisher (README, Performance)."""
+    def median(values) -> float | None:
+        values = [v for v in values if v is not None]
+        return statistics.median(values) if values else None
+    return {"simulator": median(st.get("event_thread_wakeups_per_tick") for st in stats),
+            "controller": median(st["controller"].get("event_thread_wakeups_per_tick")
+                                 for st in stats),
+            "floor_ping": median(f["event_thread_wakeups"] for f in floors)}
+
+
 def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
                     loop_cpu: int | None = None,
                     layout: str | None = None) -> dict:
@@ -148,8 +162,9 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
     wherever the system puts them), on a ROS domain of its own. The medians over ``runs``
     runs of: the median round trip (``us``), the fraction of round trips longer than the
     control period (``late_fraction``: a free-running loop's deadline misses, had it
-    nothing to compute), and the ping's median publish and wake-up to the answer's callback
-    (``publish``, ``wait_take``) [us]."""
+    nothing to compute), the ping's median publish and wake-up to the answer's callback
+    (``publish``, ``wait_take``) [us], and its middleware event thread's wake-ups per round
+    trip (``event_thread_wakeups``, None if not counted)."""
     from biped_bringup.tools.domains import claim
     from biped_bringup.tools.system import LOOP_LAYOUT, child_setup, node_cpus, ros_env
 
@@ -171,5 +186,9 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
         echo.terminate()
         echo.wait(10)
         lock.release()
-    return {key: statistics.median(float(o[i]) for o in out)
-            for i, key in enumerate(("us", "late_fraction", "publish", "wait_take"))}
+    floor = {key: statistics.median(float(o[i]) for o in out)
+             for i, key in enumerate(("us", "late_fraction", "publish", "wait_take",
+                                      "event_thread_wakeups"))}
+    if floor["event_thread_wakeups"] < 0:
+        floor["event_thread_wakeups"] = None
+    return floor
