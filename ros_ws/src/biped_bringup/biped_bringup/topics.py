@@ -40,7 +40,11 @@ QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 QOS_MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,      # 1 s at 100 Hz
+# /joint_states: 1000 messages are 10 000 ticks at the simulator's default joint_state_every
+# (10), some 3 s of wall time at the fastest lockstep measured (a real-time factor of 3.4,
+# 2026-12-24). At depth 100, 0.3 s there, a recorder that lagged lost 6 of them in one bench
+# run that day.
+QOS_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
