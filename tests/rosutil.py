@@ -43,6 +43,12 @@ def env_for(domain: int | None) -> dict:
     return env
 
 
+def fast_dds() -> bool:
+    """Whether the nodes run on Fast DDS (tools/env.sh's default), whose event thread
+    ``timing.thread_wakeups`` counts."""
+    return os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+
+
 def realtime_permitted() -> bool:
     """Whether a process here may have SCHED_FIFO at the launcher's RT_PRIORITY (asked of a
     child, so that this one stays as it is)."""

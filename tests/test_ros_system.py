@@ -110,7 +110,7 @@ def test_the_controller_times_its_answers_within_the_simulators_round_trip(demo_
 def test_each_loop_node_counts_its_middleware_event_threads_wakeups(demo_runs):
     """Both loop nodes report the wake-ups of Fast DDS's event thread per tick: every reliable
     write wakes it (to reschedule the writer's heartbeat), so at least about one a tick."""
-    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+    if not rosutil.fast_dds():
         pytest.skip("the event thread counted is Fast DDS's")
     from biped_bringup.tools.ros_bench import event_thread_wakeups
     runs = []
@@ -373,7 +373,7 @@ def test_the_bench_floor_is_a_ping_pong_placed_as_the_launcher_places_the_loop(m
         assert 0.0 < floor["us"] < 50_000.0 and 0.0 <= floor["late_fraction"] <= 1.0
         # the ping's publish and its wake-up to the answer's callback lie within a round trip
         assert 0.0 < floor["publish"] + floor["wait_take"] < floor["us"]
-        if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+        if rosutil.fast_dds():
             assert floor["event_thread_wakeups"] > 0.5     # about one a write at least
     assert placed == [(node, cpu, layout) for layout in system.LOOP_LAYOUTS
                       for node in ("controller_node", "biped_sim_node")]

@@ -117,9 +117,10 @@ class Split:
         self._faults = major_faults()
         self._wakeups = thread_wakeups()
 
-    def event_wakeups(self) -> float | None:
-        """The middleware's event thread's wake-ups per tick done since this split began."""
-        return wakeups_per_tick(self._wakeups, self.tick.n)
+    def event_wakeups(self, ticks: int | None = None) -> float | None:
+        """The middleware's event thread's wake-ups since this split began, per tick of
+        ``ticks`` (None: the ticks done)."""
+        return wakeups_per_tick(self._wakeups, self.tick.n if ticks is None else ticks)
 
     def faults(self) -> int:
         """The process's major page faults since this split began (each a page read from
@@ -206,7 +207,7 @@ class RunTiming(Split):
                 "impact_wait_ms_median": 1e3 * self.impact_wait.median(),
                 "impact_wait_ms_max": 1e3 * self.impact_wait.max(),
                 "major_page_faults": self.faults(),
-                "event_thread_wakeups_per_tick": wakeups_per_tick(self._wakeups, self.ticks),
+                "event_thread_wakeups_per_tick": self.event_wakeups(self.ticks),
                 **gc_pauses().stats()}
 
     def write(self, path: str, sim_time: float, markers_every: int, mode: str,
