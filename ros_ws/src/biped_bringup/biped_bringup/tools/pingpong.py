@@ -14,6 +14,20 @@ per tick on this machine; a lockstep tick cannot be cheaper.
                                                        # its answer's callback [us], and its
                                                        # middleware event thread's wake-ups
                                                        # per round trip (-1: not counted)
+    python -m biped_bringup.tools.pingpong echo work   # the same with the loop's own work
+    python -m biped_bringup.tools.pingpong ping N work # (``Walker``, ``Answerer``); the ping
+                                                       # also prints its median period
+                                                       # (publish to publish) [us] and the
+                                                       # steps its plant ended by an impact
+                                                       # and by a fall
+
+With ``work`` each side computes what its node computes at a tick, with none of the
+nodes' other code: the ping steps the simulator's plant under the torque it receives,
+publishes the state and then records and checks the tick (``Walker``); the echo answers each
+state with the controller's torque (``Answerer``). Its period is the least tick this
+computation reaches over this middleware here (``ros_work_floor_us``): the computation
+costs more than its own time there, as it leaves the middleware's path through each
+process colder (see the README's Performance section).
 """
 from __future__ import annotations
 
@@ -21,6 +35,7 @@ import statistics
 import sys
 import time
 
+import numpy as np
 import rclpy
 
 from biped_bringup import topics as T
@@ -31,6 +46,82 @@ from biped_bringup.waitloop import WaitLoop, lockstep_node
 PING = "/biped_pingpong/state"
 PONG = "/biped_pingpong/torque"
 WARMUP = 200
+WORK_GAIT = "gait1"     # the gait the work walks: the demo's destination
+
+
+class Walker:
+    """The simulator's work of a tick, as its node does it in lockstep: the rigid plant of
+    robot.yaml, started at ``WORK_GAIT``'s sampled fixed point, ticked under the torque
+    received; the state published (``fill_state``) before the tick's records and checks
+    (``settle``). A fall restarts the walk; ``impacts`` and ``falls`` count the steps that
+    ended."""
+
+    def __init__(self):
+        from biped_core.integrator import compile_kernels
+        from biped_core.library import load_library
+        from biped_core.modes import SimMode
+        from biped_core.params import load_params
+        from biped_core.plants import PlantSpec, make_plant
+        from biped_core.settings import StepSettings
+        params, library = load_params(), load_library()
+        rate = params.control.control_rate
+        gait = library.gait(WORK_GAIT)
+        self.plant = make_plant(params, PlantSpec.from_options(params, "rigid", None),
+                                StepSettings.from_params(params, gait.step_duration,
+                                                         mode=SimMode.SAMPLED,
+                                                         control_rate=rate))
+        compile_kernels()
+        self.x0 = library.references(SimMode.SAMPLED, rate)[WORK_GAIT]
+        self.plant.reset(self.x0)
+        self.impacts = self.falls = 0
+
+    def tick(self, effort) -> None:
+        """The tick under ``effort`` (the answer's torque), up to its state's publication."""
+        from biped_core.plant import FALL
+        from biped_core.records import IMPACT
+        res = self.plant.tick(T.vector(effort), defer=True)
+        if res.event == IMPACT:
+            self.impacts += 1
+        elif res.event is not None:
+            self.falls += res.event == FALL
+            self.plant.reset(self.x0)
+
+    def fill(self, msg) -> None:
+        T.fill_state(msg, self.plant, 0)
+
+    def settle(self) -> None:
+        self.plant.settle()
+
+
+class Answerer:
+    """The controller's work of a tick, as its node does it: the state converted and checked,
+    the output of eq. (12) built at a step's first tick towards ``WORK_GAIT``'s x* (no
+    correction: beta = 0), and the torque of eq. (11)."""
+
+    def __init__(self):
+        from biped_core.control import Controller, compile_kernels
+        from biped_core.library import load_library
+        from biped_core.model import NU, BipedModel
+        from biped_core.params import load_params
+        params = load_params()
+        self.controller = Controller(BipedModel(params.robot), params.control)
+        compile_kernels()
+        self.x_star = load_library().gait(WORK_GAIT).x_star
+        self.beta = np.zeros(NU)
+        self.output = None
+
+    def torque(self, msg):
+        """The torque that answers the state ``msg`` (None: not computed, a non-finite
+        state or no output yet)."""
+        from biped_core.control import event_output
+        x = T.state_vector(msg)
+        if not T.finite(x):
+            return None
+        if msg.step_start or self.output is None:
+            self.output = event_output(x, self.x_star, self.beta)
+        with np.errstate(all="ignore"):
+            u = self.controller.torque(self.output, x)
+        return u if T.finite(u) else None
 
 
 def _topic(base: T.Topic, name: str) -> T.Topic:
@@ -42,12 +133,17 @@ def _nodes(name: str):
     return lockstep_node(f"{name}_lockstep"), Node(name)
 
 
-def echo() -> None:
+def echo(work: bool = False) -> None:
     hot, cold = _nodes("biped_pingpong_echo")
     pub = T.publisher(hot, _topic(T.TORQUE, PONG), lean=True)
     cmd = T.TORQUE.msg_class()
+    answerer = Answerer() if work else None
 
     def answer(msg) -> None:
+        if answerer is not None:
+            u = answerer.torque(msg)
+            if u is not None:
+                cmd.effort = u
         cmd.header.stamp = msg.header.stamp
         cmd.step_index = msg.step_index
         pub.publish(cmd)
@@ -58,32 +154,46 @@ def echo() -> None:
         pass
 
 
-def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float, float | None]:
-    """The median round trip of ``n`` exchanges after a warm-up [s], the fraction of them
-    longer than the control period of robot.yaml (the deadline misses of a free-running
-    loop that computed nothing), the ping's own median publish and wake-up to its
-    answer's callback (the take) [s]: the parts the simulator's split names alike; and the
-    ping's middleware event thread's wake-ups per exchange (``timing.thread_wakeups``; None
-    if not counted), as the nodes count theirs per tick."""
+def ping(n: int, work: bool = False, timeout: float = 30.0) -> dict:
+    """``n`` exchanges after a warm-up: the median round trip [s] (``us``), the fraction of
+    them longer than the control period of robot.yaml (``late_fraction``: the deadline
+    misses of a free-running loop that computed nothing), the ping's own median publish and
+    wake-up to its answer's callback (``publish``, ``wait_take``) [s]: the parts the
+    simulator's split names alike; the ping's middleware event thread's wake-ups per
+    exchange (``event_thread_wakeups``: ``timing.thread_wakeups``; None if not counted), as
+    the nodes count theirs per tick; the median period from one publication to the next
+    [s] (``period``: what the simulator's tick measures); with ``work``, the ``Walker``'s
+    ``impacts`` and ``falls`` (else None)."""
     from biped_core.params import load_params
     period = 1.0 / load_params().control.control_rate
     hot, cold = _nodes("biped_pingpong_ping")
     pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
     msg = T.STATE.msg_class()
+    walker = Walker() if work else None
     times: list[float] = []
     publish: list[float] = []
     take: list[float] = []
+    periods: list[float] = []
     sent = [0.0]
     wakeups = [None]
 
-    def send(k: int) -> None:
+    def send(k: int, effort=None) -> None:
         if k == WARMUP:
             wakeups[0] = thread_wakeups()
+        if walker is not None:
+            if effort is not None:
+                walker.tick(effort)
+            walker.fill(msg)
         msg.step_index = k
-        sent[0] = time.perf_counter()
+        now = time.perf_counter()
+        if k > WARMUP:
+            periods.append(now - sent[0])
+        sent[0] = now
         pub.publish(msg)
         if k >= WARMUP:
             publish.append(time.perf_counter() - sent[0])
+        if walker is not None:
+            walker.settle()
 
     def answer(reply) -> None:
         if reply.step_index != msg.step_index:
@@ -95,7 +205,7 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float, flo
         if reply.step_index + 1 >= WARMUP + n:
             loop.finished = True
         else:
-            send(reply.step_index + 1)
+            send(reply.step_index + 1, reply.effort)
     T.subscription(hot, _topic(T.TORQUE, PONG), answer, lean=True)
     deadline = time.monotonic() + timeout
     while hot.count_subscribers(PING) < 1 or hot.count_publishers(PONG) < 1:
@@ -107,21 +217,48 @@ def ping(n: int, timeout: float = 30.0) -> tuple[float, float, float, float, flo
     loop.run()
     if len(times) < n:
         raise RuntimeError("no answer from the echo process")
-    return (statistics.median(times), sum(t > period for t in times) / len(times),
-            statistics.median(publish), statistics.median(take),
-            wakeups_per_tick(wakeups[0], len(times)))
+    return {"us": statistics.median(times),
+            "late_fraction": sum(t > period for t in times) / len(times),
+            "publish": statistics.median(publish), "wait_take": statistics.median(take),
+            "event_thread_wakeups": wakeups_per_tick(wakeups[0], len(times)),
+            "period": statistics.median(periods),
+            "impacts": walker.impacts if walker else None,
+            "falls": walker.falls if walker else None}
+
+
+# The ping's line: these values in this order, times in us, -1 for None.
+FIELDS = ("us", "late_fraction", "publish", "wait_take", "event_thread_wakeups", "period",
+          "impacts", "falls")
+MICROSECONDS = {"us", "publish", "wait_take", "period"}
+
+
+def line(result: dict) -> str:
+    """The ping's result as the line it prints (``FIELDS``)."""
+    def text(key: str) -> str:
+        v = result[key]
+        if v is None or isinstance(v, int):
+            return str(-1 if v is None else v)
+        return f"{1e6 * v:.1f}" if key in MICROSECONDS else f"{v:.5f}"
+    return " ".join(text(k) for k in FIELDS)
+
+
+def parse(text: str) -> dict:
+    """The ping's printed line back as its values (times in us, None for -1)."""
+    values = [float(v) for v in text.split()]
+    if len(values) != len(FIELDS):
+        raise ValueError(f"the ping printed {text!r}, not {len(FIELDS)} values")
+    return {k: None if v < 0 else v for k, v in zip(FIELDS, values)}
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     init_rclpy()
     try:
+        work = "work" in argv
         if argv and argv[0] == "echo":
-            echo()
+            echo(work)
         else:
-            median, late, publish, take, wakeups = ping(int(argv[1]) if len(argv) > 1 else 2000)
-            print(f"{1e6 * median:.1f} {late:.5f} {1e6 * publish:.1f} {1e6 * take:.1f} "
-                  f"{-1.0 if wakeups is None else wakeups:.3f}")
+            print(line(ping(int(argv[1]) if len(argv) > 1 else 2000, work)))
     finally:
         rclpy.try_shutdown()
     return 0

@@ -1,7 +1,8 @@
 """The ROS system's benchmarks (``biped-ros bench``, the ``ros`` group of ``make bench``): the
 demo scenario at the control rate over ROS, timed by the simulator itself, against a floor
 measured in the same run: a bare ping-pong between two processes served the way the
-lockstep processes are (``pingpong``: one persistent wait set each, messages taken directly)."""
+lockstep processes are (``pingpong``: one persistent wait set each, messages taken directly),
+and the same ping-pong doing the loop's computation (the floor with work)."""
 from __future__ import annotations
 
 import json
@@ -46,22 +47,45 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
         return stats
 
 
-def rounds(runs: int, rt_priority: int = 0) -> tuple[list[dict], list[dict]]:
+def rounds(runs: int, rt_priority: int = 0,
+           work: bool = False) -> tuple[list[dict], list[dict], list[dict]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
     normal scheduling), each after a floor measured the same way (its two processes placed
-    as the launcher places the simulator and the controller): their statistics and the
-    floors (``roundtrip_floor``)."""
+    as the launcher places the simulator and the controller) and, with ``work``, the floor
+    with the loop's work: their statistics, the floors and the floors with work
+    (``roundtrip_floor``; an empty list without ``work``)."""
     from biped_bringup.tools.system import pin_loop
-    stats, floors = [], []
+    stats, floors, worked = [], [], []
     for _ in range(runs):
         cpu, claimed = pin_loop("auto", lockstep=True)      # the CPU a launch would take
         try:
             floors.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu))
+            if work:
+                worked.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu,
+                                              work=True))
         finally:
             if claimed is not None:
                 claimed.release()       # for the launch to claim
         stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
-    return stats, floors
+    return stats, floors, worked
+
+
+def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dict:
+    """The floor with the loop's work (``roundtrip_floor(work=True)``, measured in each round
+    beside the bare floor): its period, its ratio to that round's floor (the least tick
+    over floor this computation reaches over this middleware here), the tick over it (what
+    the nodes add to that computation), the ping's publish and take, and the steps its
+    plant walked (a fall: the work was not a walk's)."""
+    return {"ros_work_floor_us": statistics.median(w["period"] for w in worked),
+            "ros_work_floor_us_runs": [w["period"] for w in worked],
+            "ros_work_floor_over_floor_runs": [w["period"] / f["us"]
+                                               for w, f in zip(worked, floors)],
+            "ros_tick_over_work_floor_runs": [st["ros_tick_us"] / w["period"]
+                                              for st, w in zip(stats, worked)],
+            "ros_work_floor_split_us": {p: statistics.median(w[p] for w in worked)
+                                        for p in ("wait_take", "publish")},
+            "ros_work_floor_steps": {k: sum(w[k] for w in worked)
+                                     for k in ("impacts", "falls")}}
 
 
 def compute_bound(stats: dict, floor: dict) -> float:
@@ -79,11 +103,12 @@ def ros_bench(runs: int = 3) -> dict:
     """ros_lockstep_rtf and ros_tick_us (the median of ``runs`` runs, each listed: this
     machine is shared), the tick's split, and the tick over a floor measured just before
     each run (the floor itself moves by up to 2x within minutes here); the same under
-    SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); one run
-    of the demo on MuJoCo's contact engine, and one free-running (its deadline misses)."""
+    SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); at
+    normal scheduling, also the floor with the loop's work (``work_floor``); one run of the
+    demo on MuJoCo's contact engine, and one free-running (its deadline misses)."""
     from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
-    stats, floors = rounds(runs)
-    rt_stats, rt_floors = rounds(runs, RT_PRIORITY)
+    stats, floors, worked = rounds(runs, work=True)
+    rt_stats, rt_floors, _ = rounds(runs, RT_PRIORITY)
     unpinned = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     free = launch_stats(demo_scenario(), "--free-running")
@@ -110,6 +135,7 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_tick_over_floor_runs": ratios(stats, floors),
             "ros_tick_over_floor_compute_bound_runs": [compute_bound(st, f)
                                                        for st, f in zip(stats, floors)],
+            **work_floor(stats, floors, worked),
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
@@ -153,42 +179,50 @@ def event_thread_wakeups(stats: list[dict], floors: list[dict]) -> dict:
 
 
 def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
-                    loop_cpu: int | None = None,
-                    layout: str | None = None) -> dict:
+                    loop_cpu: int | None = None, layout: str | None = None,
+                    work: bool = False) -> dict:
     """ros_roundtrip_floor_us: a bare ping-pong between two processes with the lockstep QoS
     (``pingpong``), under SCHED_FIFO at ``rt_priority`` (0: normal scheduling), placed as
     the simulator (the ping) and the controller (the echo) with the loop on ``loop_cpu`` in
     ``layout`` (``system.node_cpus``; None: the launcher's default; ``loop_cpu`` None:
-    wherever the system puts them), on a ROS domain of its own. The medians over ``runs``
-    runs of: the median round trip (``us``), the fraction of round trips longer than the
-    control period (``late_fraction``: a free-running loop's deadline misses, had it
-    nothing to compute), the ping's median publish and wake-up to the answer's callback
-    (``publish``, ``wait_take``) [us], and its middleware event thread's wake-ups per round
-    trip (``event_thread_wakeups``, None if not counted)."""
+    wherever the system puts them), on a ROS domain of its own; with ``work``, each side
+    doing its node's computation of a tick (``pingpong.Walker``, ``pingpong.Answerer``).
+    The medians over ``runs`` runs of what the ping prints (``pingpong.FIELDS``): the
+    median round trip (``us``), the fraction of round trips longer than the control period
+    (``late_fraction``: a free-running loop's deadline misses, had it nothing to compute),
+    the ping's median publish and wake-up to the answer's callback (``publish``,
+    ``wait_take``) [us], its middleware event thread's wake-ups per round trip
+    (``event_thread_wakeups``, None if not counted), the median period from one
+    publication to the next (``period``) [us]; with ``work``, the steps its plant ended by
+    an impact and by a fall, summed over the runs (``impacts``, ``falls``)."""
     from biped_bringup.tools.domains import claim
+    from biped_bringup.tools.pingpong import FIELDS, parse
     from biped_bringup.tools.system import LOOP_LAYOUT, child_setup, node_cpus, ros_env
 
     def setup(node: str):                   # as the launcher sets that node up
         return partial(child_setup, os.getpid(), 0, rt_priority,
                        node_cpus(node, loop_cpu, layout or LOOP_LAYOUT))
+    mode = ["work"] if work else []
     lock = claim(None)
     env = ros_env(lock.domain)
-    echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            preexec_fn=setup(T.CONTROLLER_NODE))
+    echo = subprocess.Popen([sys.executable, "-m", "biped_bringup.tools.pingpong", "echo",
+                             *mode], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, preexec_fn=setup(T.CONTROLLER_NODE))
     try:
-        out = [subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
-                               str(exchanges)], env=env, capture_output=True, text=True,
-                              timeout=300, check=True,
-                              preexec_fn=setup(T.SIM_NODE)).stdout.split()
+        out = [parse(subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong",
+                                     "ping", str(exchanges), *mode], env=env,
+                                    capture_output=True, text=True, timeout=300, check=True,
+                                    preexec_fn=setup(T.SIM_NODE)).stdout)
                for _ in range(runs)]
     finally:
         echo.terminate()
         echo.wait(10)
         lock.release()
-    floor = {key: statistics.median(float(o[i]) for o in out)
-             for i, key in enumerate(("us", "late_fraction", "publish", "wait_take",
-                                      "event_thread_wakeups"))}
-    if floor["event_thread_wakeups"] < 0:
-        floor["event_thread_wakeups"] = None
+
+    def median(key: str) -> float | None:
+        values = [o[key] for o in out if o[key] is not None]
+        return statistics.median(values) if values else None
+    floor = {key: median(key) for key in FIELDS}
+    for key in ("impacts", "falls"):
+        floor[key] = int(sum(o[key] for o in out)) if work else None
     return floor
