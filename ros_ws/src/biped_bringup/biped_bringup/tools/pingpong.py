@@ -19,15 +19,15 @@ per tick on this machine; a lockstep tick cannot be cheaper.
                                                        # also prints its median period
                                                        # (publish to publish) [us] and the
                                                        # steps its plant ended by an impact
-                                                       # and by a fall
+                                                       # and otherwise (a fall, a stall)
 
 With ``work`` each side computes what its node computes at a tick, with none of the
 nodes' other code: the ping steps the simulator's plant under the torque it receives,
 publishes the state and then records and checks the tick (``Walker``); the echo answers each
 state with the controller's torque (``Answerer``). Its period is the least tick this
 computation reaches over this middleware here (``ros_work_floor_us``): the computation
-costs more than its own time there, as it leaves the middleware's path through each
-process colder (see the README's Performance section).
+costs more than its own time there, most likely as it leaves the middleware's path through
+each process colder (see the README's Performance section).
 """
 from __future__ import annotations
 
@@ -53,8 +53,8 @@ class Walker:
     """The simulator's work of a tick, as its node does it in lockstep: the rigid plant of
     robot.yaml, started at ``WORK_GAIT``'s sampled fixed point, ticked under the torque
     received; the state published (``fill_state``) before the tick's records and checks
-    (``settle``). A fall restarts the walk; ``impacts`` and ``falls`` count the steps that
-    ended."""
+    (``settle``). A step that ends otherwise than by an impact (a fall, a stall) restarts
+    the walk; ``impacts`` and ``falls`` count the steps that ended each way."""
 
     def __init__(self):
         from biped_core.integrator import compile_kernels
@@ -77,13 +77,12 @@ class Walker:
 
     def tick(self, effort) -> None:
         """The tick under ``effort`` (the answer's torque), up to its state's publication."""
-        from biped_core.plant import FALL
         from biped_core.records import IMPACT
         res = self.plant.tick(T.vector(effort), defer=True)
         if res.event == IMPACT:
             self.impacts += 1
         elif res.event is not None:
-            self.falls += res.event == FALL
+            self.falls += 1
             self.plant.reset(self.x0)
 
     def fill(self, msg) -> None:

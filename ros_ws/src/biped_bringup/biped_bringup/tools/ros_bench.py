@@ -194,7 +194,8 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
     ``wait_take``) [us], its middleware event thread's wake-ups per round trip
     (``event_thread_wakeups``, None if not counted), the median period from one
     publication to the next (``period``) [us]; with ``work``, the steps its plant ended by
-    an impact and by a fall, summed over the runs (``impacts``, ``falls``)."""
+    an impact and otherwise (a fall, a stall), summed over the runs (``impacts``,
+    ``falls``)."""
     from biped_bringup.tools.domains import claim
     from biped_bringup.tools.pingpong import FIELDS, parse
     from biped_bringup.tools.system import LOOP_LAYOUT, child_setup, node_cpus, ros_env
