@@ -110,8 +110,8 @@ class Answerer:
         self.output = None
 
     def torque(self, msg):
-        """The torque that answers the state ``msg`` (None: not computed, a non-finite
-        state or no output yet)."""
+        """The torque that answers the state ``msg`` (None where the state or the torque is
+        not finite: the answer then repeats the last torque)."""
         from biped_core.control import event_output
         x = T.state_vector(msg)
         if not T.finite(x):
