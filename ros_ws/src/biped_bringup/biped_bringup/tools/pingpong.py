@@ -62,7 +62,9 @@ class Walker:
         from biped_core.modes import SimMode
         from biped_core.params import load_params
         from biped_core.plants import PlantSpec, make_plant
+        from biped_core.records import IMPACT
         from biped_core.settings import StepSettings
+        self.impact = IMPACT
         params, library = load_params(), load_library()
         rate = params.control.control_rate
         gait = library.gait(WORK_GAIT)
@@ -77,9 +79,8 @@ class Walker:
 
     def tick(self, effort) -> None:
         """The tick under ``effort`` (the answer's torque), up to its state's publication."""
-        from biped_core.records import IMPACT
         res = self.plant.tick(T.vector(effort), defer=True)
-        if res.event == IMPACT:
+        if res.event == self.impact:
             self.impacts += 1
         elif res.event is not None:
             self.falls += 1
@@ -98,12 +99,13 @@ class Answerer:
     correction: beta = 0), and the torque of eq. (11)."""
 
     def __init__(self):
-        from biped_core.control import Controller, compile_kernels
+        from biped_core.control import Controller, compile_kernels, event_output
         from biped_core.library import load_library
         from biped_core.model import NU, BipedModel
         from biped_core.params import load_params
         params = load_params()
         self.controller = Controller(BipedModel(params.robot), params.control)
+        self.event_output = event_output
         compile_kernels()
         self.x_star = load_library().gait(WORK_GAIT).x_star
         self.beta = np.zeros(NU)
@@ -112,12 +114,11 @@ class Answerer:
     def torque(self, msg):
         """The torque that answers the state ``msg`` (None where the state or the torque is
         not finite: the answer then repeats the last torque)."""
-        from biped_core.control import event_output
         x = T.state_vector(msg)
         if not T.finite(x):
             return None
         if msg.step_start or self.output is None:
-            self.output = event_output(x, self.x_star, self.beta)
+            self.output = self.event_output(x, self.x_star, self.beta)
         with np.errstate(all="ignore"):
             u = self.controller.torque(self.output, x)
         return u if T.finite(u) else None
