@@ -169,13 +169,16 @@ def event_thread_wakeups(stats: list[dict], floors: list[dict]) -> dict:
     """The middleware event thread's wake-ups per tick of the simulator and of the
     controller, and per round trip of the floor's ping (medians over the runs; None where not
     counted): each wake-up on a pinned loop preempts the publisher (README, Performance)."""
-    def median(values) -> float | None:
-        values = [v for v in values if v is not None]
-        return statistics.median(values) if values else None
-    return {"simulator": median(st.get("event_thread_wakeups_per_tick") for st in stats),
-            "controller": median(st["controller"].get("event_thread_wakeups_per_tick")
+    return {"simulator": median_counted(st.get("event_thread_wakeups_per_tick") for st in stats),
+            "controller": median_counted(st["controller"].get("event_thread_wakeups_per_tick")
                                  for st in stats),
-            "floor_ping": median(f["event_thread_wakeups"] for f in floors)}
+            "floor_ping": median_counted(f["event_thread_wakeups"] for f in floors)}
+
+
+def median_counted(values) -> float | None:
+    """The median of the values that were measured (None: not measured; None if none was)."""
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None
 
 
 def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
@@ -219,11 +222,6 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
         echo.terminate()
         echo.wait(10)
         lock.release()
-
-    def median(key: str) -> float | None:
-        values = [o[key] for o in out if o[key] is not None]
-        return statistics.median(values) if values else None
-    floor = {key: median(key) for key in FIELDS}
-    for key in ("impacts", "falls"):
-        floor[key] = int(sum(o[key] for o in out)) if work else None
-    return floor
+    steps = ("impacts", "falls")
+    floor = {key: median_counted(o[key] for o in out) for key in FIELDS if key not in steps}
+    return floor | {key: int(sum(o[key] for o in out)) if work else None for key in steps}
