@@ -31,3 +31,31 @@ def test_closed_loop_output_dynamics_are_the_pd_of_eq11(params, library):
         Lf2 = -Jy @ np.linalg.solve(D, H) - ddh * dth ** 2
         u11 = -np.linalg.solve(LgLf, Lf2) - np.linalg.solve(LgLf, kp * y + kd * dy)
         assert np.allclose(u, u11, rtol=1e-9, atol=1e-9)
+
+
+def test_the_commanded_torque_is_the_closed_loops_u_and_says_when_it_is_undefined(params,
+                                                                                   library):
+    """``Controller.torque`` (one compiled call, what the controller commands at a tick)
+    gives the u of ``closed_loop`` to rounding, a new array each call, and LinAlgError where
+    the decoupling matrix is singular (1 + h_3'/2 = 0)."""
+    from types import SimpleNamespace
+
+    import pytest
+    ctrl = Controller(BipedModel(params.robot), params.control)
+    g = library.gait("gait1")
+    out = event_output(g.x_plus, g.x_star, np.array([0.02, -0.01, 0.0, 0.03, 0.01, -0.02]))
+    rng = np.random.default_rng(2)
+    first = None
+    for _ in range(20):
+        x = g.x_plus + rng.normal(scale=0.02, size=16)
+        u = ctrl.torque(out, x)
+        assert u.shape == (6,)
+        assert np.allclose(u, ctrl.closed_loop(out, x)[0], rtol=1e-12, atol=1e-12)
+        first = u if first is None else first
+    assert not np.shares_memory(first, u) and not np.array_equal(first, u)
+    coef = np.zeros_like(out.coefficients)
+    coef[1, 0] = -2.0                   # h_3' = -2 everywhere
+    shape = out.shape.copy()
+    shape[1] = 1.0
+    with pytest.raises(np.linalg.LinAlgError, match="singular"):
+        ctrl.torque(SimpleNamespace(coefficients=coef, shape=shape), g.x_plus)

@@ -181,8 +181,7 @@ class ControllerNode(Node):
                                 f"StepCommand and x+ ({type(exc).__name__}: {exc})")
                 return
         try:
-            with np.errstate(all="ignore"):
-                u = self.controller.torque(out, x)
+            u = self.controller.torque(out, x)         # compiled: no numpy warning to silence
         except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
             self.fault(msg, f"step {step}: no torque can be computed: {exc}")
             return

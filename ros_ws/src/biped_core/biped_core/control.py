@@ -113,6 +113,7 @@ class Controller:
         self.model = model
         self.kp = gains.Kp / gains.epsilon ** 2
         self.kd = gains.Kd / gains.epsilon
+        self._tau, self._scratch = np.zeros(NQ), np.empty(2 * NQ)      # ``torque``'s buffers
 
     def acceleration(self, output: Output, x: np.ndarray) -> np.ndarray:
         """ddq of the closed loop at state x.
@@ -146,8 +147,17 @@ class Controller:
         return joint_torque(D, H, ddq), ddq
 
     def torque(self, output: Output, x: np.ndarray) -> np.ndarray:
-        """u of eq. (11) (or eq. (22) for a transition output) at state x."""
-        return self.closed_loop(output, x)[0]
+        """u of eq. (11) (or eq. (22) for a transition output) at state x: the torque the
+        controller commands at a tick. One compiled call on Pinocchio's D and H
+        (``controller_torque``), the one the closed loop on a mismatched plant makes too; it
+        agrees with ``closed_loop``'s u to rounding. LinAlgError if the decoupling matrix is
+        singular; a state that is not finite gives a torque that is not."""
+        x = np.ascontiguousarray(x, dtype=float)
+        D, H = self.model.dynamics_terms(x[:NQ], x[NQ:2 * NQ])
+        if not controller_torque(self._tau, self._scratch, x[:2 * NQ], D, H,
+                                 output.coefficients, output.shape, self.kp, self.kd):
+            raise np.linalg.LinAlgError(SINGULAR)
+        return self._tau[2:].copy()
 
 
 @njit(cache=True)
@@ -170,6 +180,21 @@ def closed_loop_field(x, D, H, coef, shape, kp, kd, cost):
     gains; and whether the decoupling matrix was regular (False: dx/dt is not defined)."""
     dx = np.empty(2 * NQ + 1 if cost else 2 * NQ)
     return dx, field_into(dx, x, D, H, coef, shape, kp, kd, cost)
+
+
+@njit(cache=True)
+def controller_torque(tau, scratch, x, D, H, coef, shape, kp, kd):
+    """tau = B u with u of eq. (11)/(22) at the state x, from the design model's D and H:
+    the torque the controller commands. False if its decoupling matrix is singular."""
+    if not field_into(scratch, x, D, H, coef, shape, kp, kd, False):
+        return False
+    tau[0] = tau[1] = 0.0
+    for j in range(NU):                 # u = (D ddq + H)[2:], eq. (1) with B = [0; I]
+        u = H[2 + j]
+        for k in range(NQ):
+            u += D[2 + j, k] * scratch[NQ + k]
+        tau[2 + j] = u
+    return True
 
 
 @njit(cache=True)
@@ -241,5 +266,8 @@ def compile_kernels() -> None:
         closed_loop_field(x if cost else x[:2 * NQ].copy(), np.eye(NQ), np.zeros(NQ),
                           np.zeros((5, NU)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0,
                           cost)
+    controller_torque(np.zeros(NQ), np.empty(2 * NQ), x[:2 * NQ].copy(), np.eye(NQ),
+                      np.zeros(NQ), np.zeros((5, NU)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]),
+                      1.0, 1.0)
     basis_rows(0.5, 0.0, 1.0, 0.0, 1.0, 1.0)
     bump_values(0.5, 0.0, 1.0, 1.0)

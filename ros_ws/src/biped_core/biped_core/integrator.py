@@ -36,8 +36,8 @@ from scipy.integrate import DOP853, RK45
 from scipy.integrate._ivp import dop853_coefficients as dop
 from scipy.integrate._ivp.rk import MAX_FACTOR, MIN_FACTOR, SAFETY
 
-from .control import SINGULAR, Controller, Output, field_into
-from .model import NQ, NU, BipedModel
+from .control import SINGULAR, Controller, Output, controller_torque, field_into
+from .model import NQ, BipedModel
 
 N_STAGES = dop.N_STAGES
 # Row s (1..11) combines stages 0..s-1 into stage s's state; row 12 (the weights B) gives
@@ -97,21 +97,6 @@ def dop853_tail(s, K, ys, y, h, rtol, atol):
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * n)
-
-
-@njit(cache=True)
-def controller_torque(tau, scratch, x, D, H, coef, shape, kp, kd):
-    """tau = B u with u of eq. (11)/(22) at the state x, from the design model's D and H:
-    the torque the controller commands. False if its decoupling matrix is singular."""
-    if not field_into(scratch, x, D, H, coef, shape, kp, kd, False):
-        return False
-    tau[0] = tau[1] = 0.0
-    for j in range(NU):                 # u = (D ddq + H)[2:], eq. (1) with B = [0; I]
-        u = H[2 + j]
-        for k in range(NQ):
-            u += D[2 + j, k] * scratch[NQ + k]
-        tau[2 + j] = u
-    return True
 
 
 @njit(cache=True)
@@ -293,9 +278,7 @@ def compile_kernels() -> None:
         closed_loop_stage(1, K, ys, ys.copy(), 1e-3, np.eye(NQ), np.zeros(NQ),
                           np.zeros((5, 6)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0,
                           cost, 1e-9, 1e-9)
-        tau = np.zeros(NQ)
-        controller_torque(tau, np.empty(2 * NQ), ys[:2 * NQ], np.eye(NQ), np.zeros(NQ),
-                          np.zeros((5, 6)), np.array([0.0, 1.0, 0.0, 1.0, 1.0]), 1.0, 1.0)
-        plant_field_stage(1, K, ys, ys.copy(), 1e-3, np.zeros(NQ), tau, cost, 1e-9, 1e-9)
+        plant_field_stage(1, K, ys, ys.copy(), 1e-3, np.zeros(NQ), np.zeros(NQ), cost, 1e-9,
+                          1e-9)
     K = np.zeros((RK45_STAGES + 1, 2 * NQ))
     plant_stage(1, K, np.zeros(2 * NQ), np.zeros(2 * NQ), 1e-3, np.zeros(NQ), 1e-9, 1e-9)

@@ -113,14 +113,17 @@ class Answerer:
 
     def torque(self, msg):
         """The torque that answers the state ``msg`` (None where the state or the torque is
-        not finite: the answer then repeats the last torque)."""
+        not finite, or the decoupling matrix singular: the answer then repeats the last
+        torque)."""
         x = T.state_vector(msg)
         if not T.finite(x):
             return None
         if msg.step_start or self.output is None:
             self.output = self.event_output(x, self.x_star, self.beta)
-        with np.errstate(all="ignore"):
+        try:
             u = self.controller.torque(self.output, x)
+        except np.linalg.LinAlgError:
+            return None
         return u if T.finite(u) else None
 
 
