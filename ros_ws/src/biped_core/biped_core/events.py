@@ -21,28 +21,47 @@ from .settings import EVENT_XTOL, StepSettings
 
 
 class Event:
-    """A terminal event g(x) = 0 crossed downwards (g from > 0 to <= 0)."""
+    """A terminal event g(x) = 0 crossed downwards (g from > 0 to <= 0). ``of_points``: for
+    an event of the robot's kinematics, g from the swing foot's position and the stance
+    hip's height at x (``BipedModel.foot_and_hip``), the same value as g(x)."""
 
-    def __init__(self, name: str, g: Callable[[np.ndarray], float]):
-        self.name, self.g = name, g
+    def __init__(self, name: str, g: Callable[[np.ndarray], float],
+                 of_points: Callable[[np.ndarray, float], float] | None = None):
+        self.name, self.g, self.of_points = name, g, of_points
 
 
-def step_events(model: BipedModel, settings: StepSettings) -> list[Event]:
+class StepEvents(list):
+    """The events of a step (a list of ``Event``) and ``values``: all of them at one state."""
+
+    def __init__(self, model: BipedModel, events: list[Event]):
+        super().__init__(events)
+        self.model = model
+
+    def values(self, x: np.ndarray) -> list[float]:
+        """Each event's g at x, as g(x) gives it, with the kinematics computed once."""
+        foot, hip = self.model.foot_and_hip(x[:NQ])
+        return [ev.g(x) if ev.of_points is None else ev.of_points(foot, hip) for ev in self]
+
+
+def step_events(model: BipedModel, settings: StepSettings) -> StepEvents:
     """The events of a step of eq. (5): the impact on the switching surface S (unless
     ``settings.impact`` is off), the two falls, and ``theta_stop``."""
-    def ground(x: np.ndarray) -> float:
-        p = model.swing_foot(x[:NQ])
-        return float(p[2] + max(0.0, -p[0]))
+    def ground_of(foot: np.ndarray, _hip: float) -> float:
+        return float(foot[2] + max(0.0, -foot[0]))
+
+    def hip_of(_foot: np.ndarray, hip: float) -> float:
+        return hip - settings.hip_height_min
 
     events = [Event("theta_dot <= 0 (the robot stalls or walks backwards)",
                     lambda x: theta_dot(x[NQ:])),
               Event(f"stance hip below {settings.hip_height_min:.3f} m",
-                    lambda x: model.hip_height(x[:NQ]) - settings.hip_height_min)]
+                    lambda x: hip_of(None, model.hip_height(x[:NQ])), hip_of)]
     if settings.impact:
-        events.insert(0, Event(IMPACT, ground))
+        events.insert(0, Event(IMPACT, lambda x: ground_of(model.swing_foot(x[:NQ]), 0.0),
+                               ground_of))
     if settings.theta_stop is not None:
         events.append(Event(THETA_STOP, lambda x: settings.theta_stop - theta(x[:NQ])))
-    return events
+    return StepEvents(model, events)
 
 
 class EventCache:
@@ -78,7 +97,7 @@ def locate(events: Sequence[Event], hits: list[int], dense, t0: float, t1: float
     return ev, te, (y1.copy() if te == t1 else dense(te))
 
 
-def advance(solver, events: Sequence[Event], g_prev: list[float],
+def advance(solver, events: StepEvents, g_prev: list[float],
             on_step: Callable[[float, np.ndarray], None] | None, max_steps: int = 10 ** 9):
     """Step ``solver`` to its bound or to the first event; returns (event, t, x) or None."""
     n = 0
@@ -91,8 +110,7 @@ def advance(solver, events: Sequence[Event], g_prev: list[float],
         if solver.status == "failed":
             raise RuntimeError(f"step size collapsed at t = {t_old:.6f} s")
         hits = []
-        for i, ev in enumerate(events):
-            g_new = ev.g(solver.y)
+        for i, g_new in enumerate(events.values(solver.y)):
             if g_prev[i] > 0.0 >= g_new:
                 hits.append(i)
             g_prev[i] = g_new

@@ -136,7 +136,7 @@ class Simulator:
 
     def _continuous(self, x_plus, output, settings, ts, xs, loads) -> str:
         events = self.events(settings)
-        g_prev = [ev.g(x_plus) for ev in events]
+        g_prev = events.values(x_plus)
         rhs = self.closed_loop_rhs(output, settings.cost)
         y0 = np.append(x_plus, 0.0) if settings.cost else x_plus
         solver = ClosedLoopDOP853(rhs, y0, settings.t_max, settings.rtol, settings.atol,

@@ -255,6 +255,13 @@ class BipedModel:
         pin.framesForwardKinematics(self.ss, self.ss_data, q)
         return self.ss_data.oMf[self._frame["foot_sw"]].translation.copy()
 
+    def foot_and_hip(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """(``swing_foot``, ``hip_height``) at q from one forward kinematics."""
+        pin.framesForwardKinematics(self.ss, self.ss_data, q)
+        oMf = self.ss_data.oMf
+        return (oMf[self._frame["foot_sw"]].translation.copy(),
+                float(oMf[self._frame["hip_st"]].translation[2]))
+
     def swing_foot_velocity(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         J = pin.computeFrameJacobian(self.ss, self.ss_data, q, self._frame["foot_sw"],
                                      pin.LOCAL_WORLD_ALIGNED)

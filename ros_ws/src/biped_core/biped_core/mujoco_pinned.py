@@ -69,14 +69,14 @@ class PinnedPlant(TickPlant):
         mujoco.mj_forward(self.m, d)
         grf = self.model.ground_reaction(x0[:NQ], x0[NQ:], d.qacc)
         events = self.events(self.settings)
-        g0 = [ev.g(x0) for ev in events]
+        g0 = events.values(x0)
         start = sub.save()
         for _ in range(self._substeps):
             warning = sub.step()
             if warning:
                 return grf, self.step_time, x0, f"integration failed: MuJoCo: {warning}"
         x1 = self._state()
-        hits = [i for i, ev in enumerate(events) if g0[i] > 0.0 >= ev.g(x1)]
+        hits = [i for i, g1 in enumerate(events.values(x1)) if g0[i] > 0.0 >= g1]
         if not hits:
             return grf, t0 + self.dt, x1, None
         # Find the substep of the first crossing, then the instant inside it.

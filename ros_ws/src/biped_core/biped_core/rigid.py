@@ -22,7 +22,7 @@ from .actuators import Actuators
 from .errors import InputError
 from .events import EventCache, advance, locate
 from .integrator import RK45_STAGES, plant_stage
-from .model import NQ, BipedModel, ImpactResult, actuation
+from .model import NQ, BipedModel, ImpactResult
 from .plant import TickPlant
 from .settings import StepSettings
 
@@ -40,6 +40,7 @@ class Plant(TickPlant):
         self._ys = np.empty(2 * NQ)                 # the stage's state
         self._q, self._dq = self._ys[:NQ], self._ys[NQ:]
         self._ddq0 = np.zeros(NQ)
+        self._tau = np.zeros(NQ)                    # B u of the tick (``actuation``)
         self._g_cache = None
         super().__init__(model, settings, limits, actuators)
 
@@ -85,10 +86,11 @@ class Plant(TickPlant):
         """The event functions at ``x`` (those at the end of the last interval, if it is)."""
         if self._g_cache is not None and self._g_cache[0] is x:
             return self._g_cache[1]
-        return [ev.g(x) for ev in self.events(self.settings)]
+        return self.events(self.settings).values(x)
 
     def _interval(self, x0: np.ndarray, u: np.ndarray, t0: float):
-        tau = actuation(u)                         # constant over the interval
+        tau = self._tau                            # B u, constant over the interval
+        tau[2:] = u
         rhs = self._rhs(tau)
         f0 = rhs(t0, x0)                           # [dq, ddq] under u: eq. (2)
         grf = partial(self.model.ground_reaction, x0[:NQ], x0[NQ:], f0[NQ:])
@@ -138,7 +140,7 @@ class Plant(TickPlant):
                 return solver.t, solver.y.copy(), None
             ev, te, xe = hit
             return te, xe, ev.name
-        g_new = [ev.g(y1) for ev in events]
+        g_new = events.values(y1)
         hits = [i for i, (a, b) in enumerate(zip(g_prev, g_new)) if a > 0.0 >= b]
         if not hits:
             self._g_cache = (y1, g_new)
