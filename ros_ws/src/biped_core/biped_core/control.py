@@ -107,7 +107,8 @@ def nominal_output(x_plus_nominal: np.ndarray, x_minus_nominal: np.ndarray) -> O
 
 
 class Controller:
-    """Input-output linearization of eq. (11)/(22) for a given ``Output``."""
+    """Input-output linearization of eq. (11)/(22) for a given ``Output``. It holds scratch
+    buffers (its model's and ``torque``'s): use one per thread or process."""
 
     def __init__(self, model: BipedModel, gains: ControlParams):
         self.model = model
