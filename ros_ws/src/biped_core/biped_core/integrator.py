@@ -37,7 +37,7 @@ from scipy.integrate._ivp import dop853_coefficients as dop
 from scipy.integrate._ivp.rk import MAX_FACTOR, MIN_FACTOR, SAFETY
 
 from .control import SINGULAR, Controller, Output, controller_torque, field_into
-from .model import NQ, BipedModel
+from .model import NQ, BipedModel, joint_torque
 
 N_STAGES = dop.N_STAGES
 # Row s (1..11) combines stages 0..s-1 into stage s's state; row 12 (the weights B) gives
@@ -180,7 +180,7 @@ class ClosedLoopDOP853(DOP853):
         ddq = self.f[NQ:2 * NQ]
         if self._plant is not None:
             return self._tau[2:].copy(), ddq.copy()
-        return self._D[2:] @ ddq + self._H[2:], ddq
+        return joint_torque(self._D, self._H, ddq), ddq
 
     def _plant_rk_step(self, t, y, h):
         """One DOP853 step of the controller's torque on the plant's own dynamics."""
