@@ -172,7 +172,7 @@ def _numbers(doc: str) -> set[int]:
 def test_the_equation_index_names_functions_that_exist_and_name_their_equation():
     rows = _equation_rows()
     assert len(rows) >= 30
-    missing, silent = [], []
+    missing, silent, elsewhere = [], [], []
     for item, refs in rows:
         assert refs, f"{item}: no function named"
         for mod, dotted in refs:
@@ -180,6 +180,9 @@ def test_the_equation_index_names_functions_that_exist_and_name_their_equation()
             try:
                 for part in dotted.split("."):
                     obj = getattr(obj, part)
+                    if part == dotted.split(".")[0] and callable(obj) and \
+                            getattr(obj, "__module__", None) != f"biped_core.{mod}":
+                        elsewhere.append(f"{mod}.{dotted} (defined in {obj.__module__})")
             except AttributeError:
                 missing.append(f"{mod}.{dotted}")
                 continue
@@ -197,6 +200,7 @@ def test_the_equation_index_names_functions_that_exist_and_name_their_equation()
             if not ok:
                 silent.append(f"{item}: {mod}.{dotted}")
     assert missing == [], missing
+    assert elsewhere == [], elsewhere           # a newcomer opens the file the row names
     assert silent == [], silent
 
 
