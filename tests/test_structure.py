@@ -176,19 +176,18 @@ def test_the_equation_index_names_functions_that_exist_and_name_their_equation()
     for item, refs in rows:
         assert refs, f"{item}: no function named"
         for mod, dotted in refs:
-            obj = importlib.import_module(f"biped_core.{mod}")
+            obj = module = importlib.import_module(f"biped_core.{mod}")
             try:
                 for part in dotted.split("."):
                     obj = getattr(obj, part)
-                    if part == dotted.split(".")[0] and callable(obj) and \
-                            getattr(obj, "__module__", None) != f"biped_core.{mod}":
-                        elsewhere.append(f"{mod}.{dotted} (defined in {obj.__module__})")
             except AttributeError:
                 missing.append(f"{mod}.{dotted}")
                 continue
+            top = getattr(module, dotted.split(".")[0])        # a function or class
+            if callable(top) and top.__module__ != module.__name__:
+                elsewhere.append(f"{mod}.{dotted} (defined in {top.__module__})")
             # A constant (a matrix) is documented by its module.
-            doc = (obj.__doc__ if callable(obj) else
-                   importlib.import_module(f"biped_core.{mod}").__doc__) or ""
+            doc = (obj.__doc__ if callable(obj) else module.__doc__) or ""
             eq = re.match(r"eq\. \((\d+)\)", item)
             if eq:
                 ok = int(eq.group(1)) in _numbers(doc)

@@ -46,19 +46,17 @@ class StepEvents(list):
 def step_events(model: BipedModel, settings: StepSettings) -> StepEvents:
     """The events of a step of eq. (5): the impact on the switching surface S (unless
     ``settings.impact`` is off), the two falls, and ``theta_stop``."""
-    def ground_of(foot: np.ndarray, _hip: float) -> float:
-        return float(foot[2] + max(0.0, -foot[0]))
-
-    def hip_of(_foot: np.ndarray, hip: float) -> float:
-        return hip - settings.hip_height_min
+    def kinematic(name: str, of_points: Callable[[np.ndarray, float], float]) -> Event:
+        """An event of the swing foot and the stance hip: g(x) from their positions at x."""
+        return Event(name, lambda x: of_points(*model.foot_and_hip(x[:NQ])), of_points)
 
     events = [Event("theta_dot <= 0 (the robot stalls or walks backwards)",
                     lambda x: theta_dot(x[NQ:])),
-              Event(f"stance hip below {settings.hip_height_min:.3f} m",
-                    lambda x: hip_of(None, model.hip_height(x[:NQ])), hip_of)]
+              kinematic(f"stance hip below {settings.hip_height_min:.3f} m",
+                        lambda _foot, hip: hip - settings.hip_height_min)]
     if settings.impact:
-        events.insert(0, Event(IMPACT, lambda x: ground_of(model.swing_foot(x[:NQ]), 0.0),
-                               ground_of))
+        events.insert(0, kinematic(IMPACT, lambda foot, _hip:
+                                   float(foot[2] + max(0.0, -foot[0]))))
     if settings.theta_stop is not None:
         events.append(Event(THETA_STOP, lambda x: settings.theta_stop - theta(x[:NQ])))
     return StepEvents(model, events)
