@@ -108,8 +108,9 @@ def test_the_controller_times_its_answers_within_the_simulators_round_trip(demo_
 
 
 def test_each_loop_node_counts_its_middleware_event_threads_wakeups(demo_runs):
-    """Both loop nodes report the wake-ups of Fast DDS's event thread per tick: every reliable
-    write wakes it (to reschedule the writer's heartbeat), so at least about one a tick."""
+    """Both loop nodes report the wake-ups of Fast DDS's event thread per tick: reliable
+    delivery wakes it about four times a round trip (best effort almost never), so at least
+    about one a tick."""
     if not rosutil.fast_dds():
         pytest.skip("the event thread counted is Fast DDS's")
     from biped_bringup.tools.ros_bench import event_thread_wakeups

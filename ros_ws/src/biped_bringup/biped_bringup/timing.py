@@ -16,9 +16,9 @@ import numpy as np
 PARTS = ("wait_take", "convert", "plant", "records", "markers", "publish")
 CONTROLLER_PARTS = ("wait_take", "convert", "control", "publish")
 MISSES_KEPT = 2000    # free-running: the deadline misses whose step and time are kept
-# Fast DDS's timed-events thread, by the name the kernel shows for it: every reliable write
-# wakes it to reschedule the writer's heartbeat, and on a pinned loop it then preempts the
-# publisher (see the README's Performance section).
+# Fast DDS's timed-events thread, by the name the kernel shows for it: reliable delivery
+# wakes it about four times per lockstep round trip (best effort does not), and on a pinned
+# loop it then preempts the publisher (see the README's Performance section).
 EVENT_THREAD = "dds.ev"
 
 
