@@ -252,11 +252,11 @@ class BipedModel:
         return {name: self.ss_data.oMf[fid].translation.copy() for name, fid in self._frame.items()}
 
     def swing_foot(self, q: np.ndarray) -> np.ndarray:
-        pin.framesForwardKinematics(self.ss, self.ss_data, q)
-        return self.ss_data.oMf[self._frame["foot_sw"]].translation.copy()
+        return self.foot_and_hip(q)[0]
 
     def foot_and_hip(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        """(``swing_foot``, ``hip_height``) at q from one forward kinematics."""
+        """The swing foot's world position and the stance hip's height at q, from one forward
+        kinematics."""
         pin.framesForwardKinematics(self.ss, self.ss_data, q)
         oMf = self.ss_data.oMf
         return (oMf[self._frame["foot_sw"]].translation.copy(),
@@ -266,10 +266,6 @@ class BipedModel:
         J = pin.computeFrameJacobian(self.ss, self.ss_data, q, self._frame["foot_sw"],
                                      pin.LOCAL_WORLD_ALIGNED)
         return J[:3] @ dq
-
-    def hip_height(self, q: np.ndarray) -> float:
-        pin.framesForwardKinematics(self.ss, self.ss_data, q)
-        return float(self.ss_data.oMf[self._frame["hip_st"]].translation[2])
 
     def ground_reaction(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Contact force on the stance foot in single support: m_tot (a_com - g) [N]."""
