@@ -194,6 +194,30 @@ def test_a_sweep_over_model_error_maps_every_policy(params, library, tmp_path):
             ME.parse_axes(bad)
 
 
+def test_a_noisy_start_is_judged_by_its_whole_walk_not_by_one_quiet_step(params, library):
+    """Under noise the step-to-step change wanders about the settle tolerance: the first
+    seeded start at sigma 1e-5 rad dips below 1e-3 at step 4 and rises above it again.
+    A sweep's start walks all its steps and is judged by the change to its end."""
+    from biped_core.experiments import walk_setup
+    from biped_core.model import NX
+    from biped_core.robustness import WALK_TOL, directions, start_task
+    from biped_core.walking import converged_at, walk
+    cond = ME.point_conditions(params, Conditions(), {"noise_angle": 1e-5})
+    mode = ME.walk_mode(cond, None)
+    x0 = library.references(mode, params.control.control_rate)["gait1"].copy()
+    size, d = directions(1, ME.SWEEP_SIZES, ME.SWEEP_SAMPLES, 6)[0]
+    x0[NX - 6:] += size * d
+    sim, settings, sup = walk_setup(params, library, "gait1", "K1", mode, WALK_TOL, None, cond)
+    changes = walk(sim, sup, x0, ME.SWEEP_STEPS, settings).changes()
+    tol = params.feedback.settle_tol
+    quiet = next(k for k, c in enumerate(changes) if c < tol)
+    assert quiet < ME.SWEEP_STEPS - 1 and max(changes[quiet + 1:]) > tol   # a dip, not a stay
+    r = start_task((params, library, "gait1", "K1", ME.SWEEP_STEPS, x0, mode, cond))
+    assert r["steps"] == converged_at(changes, tol, sup.convergence)
+    assert r["converged"] == (r["steps"] is not None)
+    assert r["final_step_change"] == pytest.approx(changes[-1])
+
+
 def test_the_sweep_command_writes_json_and_a_heat_map(tmp_path):
     proc = biped("robustness", "--gait", "gait1", "--policy", "K1", "adaptive",
                  "--model-error-sweep", "m3", "-0.02:0.02:3", "--samples", "2",

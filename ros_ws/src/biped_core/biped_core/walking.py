@@ -51,12 +51,14 @@ def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:
 
 
 def result_converged(supervisor: GaitSupervisor, x: np.ndarray, records) -> bool:
-    """Whether the walk has converged after its last step, in the supervisor's sense."""
-    if supervisor.convergence == Convergence.REFERENCE:
-        return np.linalg.norm(x - supervisor.reference(supervisor.gait)) < \
-            supervisor.convergence_tol
-    return len(records) > 1 and np.linalg.norm(records[-1].x_minus - records[-2].x_minus) < \
-        supervisor.convergence_tol
+    """Whether a walk may stop after its last step, converged in the supervisor's sense:
+    within the tolerance of the reference (eq. 18). A walk judged by its step-to-step change
+    never stops early: one step's change below the tolerance says nothing of the next ones
+    (under measurement noise the change wanders about the tolerance; a walk may pause on its
+    way), so it walks all its steps and ``converged_at`` judges the change to its end."""
+    return supervisor.convergence == Convergence.REFERENCE and \
+        bool(np.linalg.norm(x - supervisor.reference(supervisor.gait)) <
+             supervisor.convergence_tol)
 
 
 @dataclass
@@ -97,12 +99,13 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
     the composition of eq. (17), of each step's map P_{n_k} (eq. 21).
 
     ``requests`` maps a step index k to ``request_transition`` arguments, made after step k
-    ended (k = 0: before the first step). Each record's ``impact`` is the impact that ends
-    it. With ``stop_on_violation`` (the limits to judge by), the walk ends with the first
-    step that breaks a physical constraint. ``first`` = (n, settings): the first n steps
-    are integrated with these settings instead (a denser record, say). ``carry``: the
-    engine's state beyond x0 (``Simulator.start``; a walk on an engine's orbit starts with
-    the orbit's, ``experiments.orbit_carry``).
+    ended (k = 0: before the first step). ``stop_when_converged``: end the walk at the step
+    ``result_converged`` allows (never under the step-to-step change). Each record's
+    ``impact`` is the impact that ends it. With ``stop_on_violation`` (the limits to judge
+    by), the walk ends with the first step that breaks a physical constraint. ``first`` =
+    (n, settings): the first n steps are integrated with these settings instead (a denser
+    record, say). ``carry``: the engine's state beyond x0 (``Simulator.start``; a walk on an
+    engine's orbit starts with the orbit's, ``experiments.orbit_carry``).
     """
     x = as_state(x0_minus, "initial state", NX)
     x_plus = sim.start(x, first[1] if first is not None and first[0] > 0 else settings,
