@@ -50,7 +50,7 @@ def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:
     return out
 
 
-def result_converged(supervisor: GaitSupervisor, x: np.ndarray, records) -> bool:
+def result_converged(supervisor: GaitSupervisor, x: np.ndarray) -> bool:
     """Whether a walk may stop after its last step, converged in the supervisor's sense:
     within the tolerance of the reference (eq. 18). A walk judged by its step-to-step change
     never stops early: one step's change below the tolerance says nothing of the next ones
@@ -130,6 +130,6 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
         if k in requests:
             supervisor.request_transition(*requests[k])
         if stop_when_converged and k > 0 and supervisor.phase == Phase.WALKING and \
-                result_converged(supervisor, x, records):
+                result_converged(supervisor, x):
             break
     return WalkResult(records, plans, as_state(x0_minus, "initial state", NX), fell)
