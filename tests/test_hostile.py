@@ -337,6 +337,31 @@ def test_a_stop_while_a_program_still_imports_its_modules_is_clean(sig):
 
 
 
+
+@pytest.mark.parametrize("cmd, line", [
+    (["biped-ros", "status"], "biped-ros: interrupted"),
+    (["biped", "simulate", "--gait", "gait1", "--steps", "200"], "biped: interrupted")])
+def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
+    """A SIGTERM at eight moments from the handlers' installation to well into the work:
+    the whole start, the command's own imports after ``processes.run`` has returned its
+    main included (``biped-ros`` imported numpy there, outside ``exit_status``, and a stop
+    then ended with a KeyboardInterrupt traceback), ends with status 130 and one line."""
+    from biped_core.processes import handles_stop
+    env = rosutil.env_for(rosutil.fresh_domain())
+    for delay in (0.05, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3):
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        try:
+            deadline = time.monotonic() + 20
+            while not handles_stop(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.002)
+            time.sleep(delay)
+            proc.send_signal(signal.SIGTERM)
+            text, _ = proc.communicate(timeout=30)
+        finally:
+            proc.kill()
+        assert (proc.returncode, text.strip()) == (130, line), (delay, text[-800:])
+
 FAKE_EXTENSION = """
 import os, signal, time
 from biped_core.processes import not_sourced

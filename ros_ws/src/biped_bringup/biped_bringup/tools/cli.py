@@ -20,6 +20,7 @@ import os
 import sys
 import time
 
+from biped_core.commands import exit_status, parse_args
 from biped_core.processes import not_sourced, say
 
 
@@ -269,8 +270,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from biped_core.commands import exit_status, parse_args
-
     def work():                 # the parser too: building it imports (a stop may come then)
         args = parse_args(build_parser(), argv)
         _imports()
