@@ -14,6 +14,7 @@ import sys
 from . import commands as C
 from . import study_commands as S
 from .modes import Engine, SimMode
+from .parallel import cluster, parse_cluster, set_quiet
 from .paths import paper_experiment
 from .processes import say
 from .transition import DESIGN_MAXITER as TRANSITION_MAXITER
@@ -266,8 +267,6 @@ def sweep_pairs(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .parallel import cluster, parse_cluster, set_quiet
-
     def work():                 # the parser too: building it imports (a stop may come then)
         args = C.parse_args(build_parser(), sweep_pairs(sys.argv[1:] if argv is None else argv))
         spec = getattr(args, "cluster", "local")
