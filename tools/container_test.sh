@@ -86,9 +86,16 @@ quiet podman run --rm --network host -v "$ROOT/$RUN_ONE:/runs/demo" "$IMAGE" \
     --out /runs/demo --report --domain-id 91 || fail "the demo in the container"
 report_ok "$RUN_ONE"
 grep -q '"status": "STEP_LIMIT"' "$RUN_ONE/run.json" || fail "the container's demo did not end STEP_LIMIT"
-# 7. the same demo on the host: the step tables agree to the last printed digit
-step "the demo on the host -> $RUN_HOST"
-quiet biped-ros launch --scenario ros_ws/src/biped_bringup/config/demo_scenario.yaml \
+# 7. the same demo on the host: the step tables agree to the last printed digit. The host's
+#    run drops what of this shell's environment chooses the numerical kernels (OPENBLAS_*,
+#    GOTO_*, OMP_*, MKL_*, NUMBA_*), as the containers never see it: OpenBLAS's Haswell
+#    kernels (OPENBLAS_CORETYPE=Haswell, set on some machines) round differently from those
+#    it picks for this CPU itself, by 1e-13 in the first state of the demo (2026-12-24).
+KERNEL_VARS=$(env | sed -n 's/^\(\(OPENBLAS\|GOTO\|OMP\|MKL\|NUMBA\)_[A-Za-z0-9_]*\)=.*/\1/p' | sort)
+UNSET=()
+for v in $KERNEL_VARS; do UNSET+=(-u "$v"); done
+step "the demo on the host -> $RUN_HOST${KERNEL_VARS:+ (without $(echo $KERNEL_VARS))}"
+quiet env "${UNSET[@]}" biped-ros launch --scenario ros_ws/src/biped_bringup/config/demo_scenario.yaml \
     --out "$RUN_HOST" --report || fail "the demo on the host"
 diff "$RUN_ONE/report/steps.md" "$RUN_HOST/report/steps.md" >> "$LOG" 2>&1 || \
     fail "the container's step table differs from the host's"
