@@ -310,32 +310,38 @@ print("not stopped")
     assert (proc.returncode, proc.stdout, proc.stderr) == (130, "", "prog: interrupted\n")
 
 
+def _stopped(cmd, env, sig, delay: float = 0.0) -> tuple[int, str, str]:
+    """``cmd`` started and sent ``sig`` ``delay`` s after it handles stop signals: its exit
+    status, its output, and its memory map when it began to handle them."""
+    from biped_core.processes import handles_stop
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while not handles_stop(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.002)
+        loaded = Path(f"/proc/{proc.pid}/maps").read_text()
+        time.sleep(delay)
+        proc.send_signal(sig)
+        text, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    return proc.returncode, text, loaded
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_stop_while_a_program_still_imports_its_modules_is_clean(sig):
     """The signal comes as soon as the program handles it: scipy, Pinocchio and rclpy are
     still being imported then (a second or more)."""
-    from biped_core.processes import handles_stop
     env = rosutil.env_for(rosutil.fresh_domain())
     for cmd, status, line in (([_controller_executable()], 0, ""),
                               (["biped", "simulate", "--gait", "gait1"], 130,
                                "biped: interrupted"),
                               (["biped-ros", "status"], 130, "biped-ros: interrupted")):
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        try:
-            deadline = time.monotonic() + 20
-            while not handles_stop(proc.pid) and time.monotonic() < deadline:
-                time.sleep(0.002)
-            loaded = Path(f"/proc/{proc.pid}/maps").read_text()
-            proc.send_signal(sig)
-            text, _ = proc.communicate(timeout=30)
-        finally:
-            proc.kill()
+        code, text, loaded = _stopped(cmd, env, sig)
         assert "pinocchio" not in loaded and "rclpy" not in loaded, cmd   # still importing
-        assert proc.returncode == status, (cmd, text)
+        assert code == status, (cmd, text)
         assert text.strip() == line, (cmd, text)
-
-
 
 
 @pytest.mark.parametrize("cmd, line", [
@@ -346,21 +352,10 @@ def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
     the whole start, the command's own imports after ``processes.run`` has returned its
     main included (``biped-ros`` imported numpy there, outside ``exit_status``, and a stop
     then ended with a KeyboardInterrupt traceback), ends with status 130 and one line."""
-    from biped_core.processes import handles_stop
     env = rosutil.env_for(rosutil.fresh_domain())
     for delay in (0.05, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3):
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        try:
-            deadline = time.monotonic() + 20
-            while not handles_stop(proc.pid) and time.monotonic() < deadline:
-                time.sleep(0.002)
-            time.sleep(delay)
-            proc.send_signal(signal.SIGTERM)
-            text, _ = proc.communicate(timeout=30)
-        finally:
-            proc.kill()
-        assert (proc.returncode, text.strip()) == (130, line), (delay, text[-800:])
+        code, text, _ = _stopped(cmd, env, signal.SIGTERM, delay)
+        assert (code, text.strip()) == (130, line), (delay, text[-800:])
 
 FAKE_EXTENSION = """
 import os, signal, time
