@@ -23,12 +23,21 @@ from .settings import StepSettings
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, list[float]]:
-    times = []
+    (med, times), = _median_times([fn], repeat)
+    return med, times
+
+
+def _median_times(fns: list[Callable[[], object]], repeat: int
+                  ) -> list[tuple[float, list[float]]]:
+    """(median, times) of each of ``fns``, timed ``repeat`` times in turn (one of each per
+    round): a figure and its floor meet the same moments of a shared machine."""
+    times: list[list[float]] = [[] for _ in fns]
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+        for fn, ts in zip(fns, times):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+    return [(statistics.median(ts), ts) for ts in times]
 
 
 def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -> dict:
@@ -61,16 +70,16 @@ def bench_step(params, lib: GaitLibrary, gait: str = "gait1", steps: int = 20) -
     rhs = sim.closed_loop_rhs(event_output(g.x_plus, g.x_star, np.zeros(NU)))
     xs = g.x_plus
 
+    q, dq = xs[:NQ].copy(), xs[NQ:].copy()
+
     def many():
         for _ in range(2000):
             rhs(0.0, xs)
-    rhs_med, _ = _median_time(many, 7)
-    q, dq = xs[:NQ].copy(), xs[NQ:].copy()
 
     def dynamics():
         for _ in range(2000):
             sim.model.dynamics_terms(q, dq)
-    dyn_med, _ = _median_time(dynamics, 7)
+    (rhs_med, _), (dyn_med, _) = _median_times([many, dynamics], 7)   # interleaved
     floor_ms = 1e3 * statistics.median(evals) * dyn_med / 2000
     return {"step_ms": 1e3 * statistics.median(per_step),
             "step_floor_ms": floor_ms,
