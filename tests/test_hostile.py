@@ -357,6 +357,7 @@ def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
         code, text, _ = _stopped(cmd, env, signal.SIGTERM, delay)
         assert (code, text.strip()) == (130, line), (delay, text[-800:])
 
+
 FAKE_EXTENSION = """
 import os, signal, time
 from biped_core.processes import not_sourced
