@@ -137,6 +137,18 @@ def no_leftover_processes() -> list[str]:
     return session_processes()
 
 
+def shared_memory(pids) -> list[str]:
+    """Fast DDS's participant segments of processes ``pids`` (``dds_shm.own_segments``)."""
+    from biped_bringup.dds_shm import own_segments
+    return [name for pid in pids for name in own_segments(pid)]
+
+
+def left_in_memory(segments) -> list[str]:
+    """Those of ``segments`` still in /dev/shm (none, once their processes have ended)."""
+    from biped_bringup.dds_shm import SHM_DIR
+    return [n for n in segments if (SHM_DIR / n).exists() or (SHM_DIR / f"{n}_el").exists()]
+
+
 def start_launcher(out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
     """``biped-ros launch`` as a child process (its output in out.parent / (out.name + .log)),
     on a domain it claims (it prints it)."""

@@ -121,6 +121,8 @@ def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim, mode):
     proc, log = walking_launcher(tmp_path, mode=mode)
     mine = rosutil.session_processes([f"/{victim} "])
     assert mine, "the victim is not running"
+    segments = rosutil.shared_memory(int(line.split()[0]) for line in mine)
+    assert segments, "the victim holds no shared memory of Fast DDS"
     for line in mine:
         os.kill(int(line.split()[0]), signal.SIGKILL)
     proc.wait(60)
@@ -128,6 +130,7 @@ def test_a_node_killed_while_walking_fails_the_run(tmp_path, victim, mode):
     assert proc.returncode == 1, text
     assert victim in text and "SIGKILL" in text and "Traceback" not in text
     assert rosutil.no_leftover_processes() == []
+    assert rosutil.left_in_memory(segments) == []       # the launcher removed them
 
 
 # ---- 3. signals ----------------------------------------------------------------------------
@@ -175,7 +178,11 @@ def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(t
 
 @pytest.mark.parametrize("mode", MODE_PARAMS)
 def test_children_never_outlive_a_killed_launcher(tmp_path, mode):
+    from biped_bringup.dds_shm import remove_dead
     proc, _ = walking_launcher(tmp_path, settle=0.0, mode=mode)
+    children = rosutil.shared_memory(int(ln.split()[0]) for ln in rosutil.session_processes())
+    own = rosutil.shared_memory([proc.pid])
+    assert len(children) == 4 and len(own) == 1, (children, own)
     proc.kill()
     proc.wait(10)
     # The guarantee: a child ends by itself at the latest STOP_DEADLINE after its stop (it
@@ -185,6 +192,51 @@ def test_children_never_outlive_a_killed_launcher(tmp_path, mode):
     while rosutil.no_leftover_processes() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert rosutil.no_leftover_processes() == []
+    # Each child removed its own shared memory. The killed launcher could not remove its own
+    # (its peers' Fast DDS sometimes does): what is left of it goes now.
+    assert rosutil.left_in_memory(children) == []
+    remove_dead(own)
+
+
+HOLDER = """
+import fcntl, sys, time
+from pathlib import Path
+from biped_bringup import dds_shm
+lock = open(sys.argv[1])                          # what a participant's process holds
+fcntl.flock(lock, fcntl.LOCK_EX)
+print(dds_shm.own_segments(), flush=True)
+if sys.argv[2] == "leave":
+    print(dds_shm.remove_own(Path(sys.argv[1]).parent), flush=True)
+else:
+    time.sleep(60)
+"""
+
+
+def test_the_shared_memory_of_a_dead_process_is_removed_and_a_live_ones_kept(tmp_path):
+    """``dds_shm`` on segments of its own making: a lock file held by a live process keeps its
+    segment; a free one (its owner dead) and a process's own, as it leaves, are removed."""
+    from biped_bringup import dds_shm
+    live, dead, left = (f"fastrtps_{c * 16}" for c in "abc")
+    for name in (live, dead, left):
+        (tmp_path / name).write_bytes(b"segment")
+        (tmp_path / f"{name}_el").touch()
+    holder = subprocess.Popen([rosutil.PY, "-c", HOLDER, str(tmp_path / f"{live}_el"), "hold"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "[]"        # not in /dev/shm: not its own
+        assert dds_shm.own_segments(holder.pid, tmp_path) == [live]
+        assert dds_shm.remove_dead([live, dead, "fastrtps_" + "d" * 16], tmp_path) == [dead]
+        assert sorted(p.name for p in tmp_path.iterdir()) == [live, f"{live}_el", left,
+                                                               f"{left}_el"]
+    finally:
+        holder.kill()
+        holder.wait()
+    assert dds_shm.remove_dead([live], tmp_path) == [live]
+    leaving = subprocess.run([rosutil.PY, "-c", HOLDER, str(tmp_path / f"{left}_el"), "leave"],
+                             capture_output=True, text=True, timeout=60)
+    assert leaving.stdout.split("\n")[1] == f"['{left}']", leaving
+    assert list(tmp_path.iterdir()) == []
+    assert dds_shm.own_segments(10 ** 9) == []                   # no such process
 
 
 STUCK_NODE = """
@@ -206,6 +258,7 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline_and_says_where(tmp
     """The node ends itself by SIGALRM at its deadline; a second before, it writes its
     stacks to the file the launcher names, and the launcher's line names the function it
     hung in (no traceback in the line, none in the node's log)."""
+    from biped_bringup.dds_shm import remove_dead
     from biped_bringup.nodeutil import STACK_FILE_ENV
     from biped_bringup.tools.system import System
     system = System(tmp_path, 0, {})
@@ -215,12 +268,14 @@ def test_a_node_whose_shutdown_hangs_is_ended_by_its_deadline_and_says_where(tmp
     proc = subprocess.Popen([rosutil.PY, "-c", STUCK_NODE], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     assert proc.stdout.readline().strip() == "spinning"
+    segments = rosutil.shared_memory([proc.pid])
     t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     try:
         proc.wait(30)
     finally:
         proc.kill()
+        remove_dead(segments)            # a launcher's stop would (this test is not one)
     assert proc.returncode == -signal.SIGALRM
     assert time.monotonic() - t0 > 1.5      # the node's own deadline, not an early exit
     assert "Traceback" not in proc.stdout.read()

@@ -28,6 +28,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from biped_bringup.dds_shm import remove_own
 from biped_bringup.timing import freeze_start_up
 from biped_core.errors import BipedError
 from biped_core.processes import STOP_SIGNALS
@@ -200,6 +201,7 @@ def _leave_with_the_system(code: int) -> None:
     at once, rclpy's ``destroy_node`` hangs now and then in Fast DDS (measured: a controller
     stuck there until its deadline ended it, 20 s later); nobody is left to be told."""
     _discard_stacks()
+    remove_own()                        # the launcher that would have removed them is gone
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

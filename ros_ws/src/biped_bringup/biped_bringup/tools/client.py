@@ -121,6 +121,8 @@ class Client(Node):
             if not missing:
                 # list_gaits changes nothing: asked again until it answers
                 if self._request("list_gaits", ListGaits.Request(), ANSWER_WAIT).done():
+                    if system is not None:
+                        system.note_segments()
                     return
                 missing = [f"an answer of {self.clients_['list_gaits'].srv_name}"]
             if system is not None and system.dead():
@@ -141,6 +143,9 @@ class Remote:
 
     def dead(self) -> dict[str, int]:
         return {}
+
+    def note_segments(self) -> None:
+        """Their shared memory is their own host's to clean (``System.note_segments``)."""
 
 
 def make_request(call: str, args: dict):

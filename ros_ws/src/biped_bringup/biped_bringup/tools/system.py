@@ -26,6 +26,7 @@ from ament_index_python.packages import (
 )
 
 from biped_bringup import topics as T
+from biped_bringup.dds_shm import own_segments, remove_dead
 from biped_bringup.nodeutil import STACK_FILE_ENV, STOP_DEADLINE
 from biped_core.errors import BipedError, InputError
 from biped_core.processes import await_handlers, die_with_parent, realtime, scheduling
@@ -196,6 +197,7 @@ class System:
                                         # with the controller
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     killed: dict[str, float] = field(default_factory=dict)   # SIGKILLed at the stop, after [s]
+    segments: dict[str, list[str]] = field(default_factory=dict)   # Fast DDS's, per node
 
     @property
     def log_path(self) -> Path:
@@ -233,6 +235,12 @@ class System:
                                                     preexec_fn=partial(child_setup,
                                                                        os.getpid(), nice, 0,
                                                                        self.cpus(name)))
+
+    def note_segments(self) -> None:
+        """Every node is up (``Client.wait_ready``), its DDS participant with it: note each
+        one's shared-memory segments, which ``stop`` removes if it dies without them."""
+        for name, proc in self.procs.items():
+            self.segments[name] = self.segments.get(name) or own_segments(proc.pid)
 
     def scheduling(self) -> dict[str, str]:
         """How each running child is scheduled ('SCHED_FIFO 20', 'SCHED_OTHER')."""
@@ -298,7 +306,9 @@ class System:
         then never races its peers' (those races hang a teardown now and then). SIGKILL
         whatever does not exit within ``timeout`` (longer than a node's own deadline, so
         that a node stuck in its shutdown normally ends itself, by SIGALRM). Returns the
-        exit status of each child that did not stop cleanly (0)."""
+        exit status of each child that did not stop cleanly (0). Then the shared memory of
+        those that died without tearing DDS down (``dds_shm``) goes too."""
+        self.note_segments()                   # a stop while the nodes were starting
         order = [n for n in self.procs if n != T.RECORDER_NODE] + \
             [n for n in self.procs if n == T.RECORDER_NODE]
         for n in order:
@@ -314,6 +324,8 @@ class System:
                 self.killed[n] = time.monotonic() - start
                 p.kill()
                 p.wait()
+        for segments in self.segments.values():
+            remove_dead(segments)
         return {n: p.returncode for n, p in self.procs.items() if p.returncode != 0}
 
     def __enter__(self) -> "System":
