@@ -38,12 +38,12 @@ def gait_check(params, lib: GaitLibrary, name: str) -> dict:
     x_pub = gait.published.get("x_minus")
     if x_pub is not None:
         x_pub = np.asarray(x_pub, dtype=float)
-        out["z_sw_published"] = float(sim.model.swing_foot(x_pub[:NQ])[2])
-        out["x_sw_published"] = float(sim.model.swing_foot(x_pub[:NQ])[0])
+        foot = sim.model.swing_foot(x_pub[:NQ])
+        out["z_sw_published"], out["x_sw_published"] = float(foot[2]), float(foot[0])
         out["residual_published"] = float(np.linalg.norm(
             poincare_map(sim, x_pub, x_pub, np.zeros(NU), strict) - x_pub))
     else:
-        out["z_sw_published"] = None
+        out["z_sw_published"] = out["x_sw_published"] = None
         out["residual_published"] = None
     out["residual_fixed_point"] = float(np.linalg.norm(
         poincare_map(sim, gait.x_star, gait.x_star, np.zeros(NU), strict) - gait.x_star))
