@@ -7,11 +7,13 @@ import json
 import os
 import pty
 import select
+import signal
 import subprocess
 import threading
 import time
 
 import numpy as np
+import pytest
 
 from biped_core import parallel
 from biped_core.robustness import directions, robustness_maps
@@ -130,3 +132,22 @@ def test_a_stopped_sweeps_pool_teardown_error_is_dropped_and_nothing_else():
         finally:
             threading.excepthook = old
     assert seen == [ValueError]
+
+
+def test_a_stop_that_comes_after_a_sweeps_last_check_still_stops_the_command():
+    """A stop a sweep deferred (it came after the sweep's last look at it: its last results,
+    its pool's shutdown) reaches the command's own handler as the sweep ends; before, the
+    command went on as if nothing had come (1 stop in 10, a loop of short sweeps)."""
+    def stop(*_):
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with parallel._stops_deferred() as stopped:
+                signal.raise_signal(signal.SIGTERM)      # deferred: the block goes on
+                assert stopped()
+        assert signal.getsignal(signal.SIGTERM) is stop
+        with parallel._stops_deferred() as stopped:      # no stop: nothing raised
+            assert not stopped()
+    finally:
+        signal.signal(signal.SIGTERM, previous)

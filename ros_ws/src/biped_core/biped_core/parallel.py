@@ -114,18 +114,27 @@ def _stops_deferred():
     KeyboardInterrupt raised inside concurrent.futures' own locking can leave a future's
     lock held, and the executor's shutdown then waits forever for its manager thread, which
     waits for that lock (measured: Ctrl-C just after a sweep handed out its tasks hung the
-    command in 2 of 3 tries). Ignored and default (fatal) signals are left as they are."""
+    command in 2 of 3 tries). A stop the block did not raise (it came after the block's last
+    check: the sweep's last results, its pool's shutdown) is delivered to the handler there
+    was as the block ends: it is a stop all the same (measured: lost in 1 of 10 stops of a
+    loop of short sweeps before). Ignored and default (fatal) signals are left as they are."""
     got: list[int] = []
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for sig in STOP_SIGNALS:
             if callable(signal.getsignal(sig)):
                 previous[sig] = signal.signal(sig, lambda signum, _frame: got.append(signum))
+    raised = False
     try:
         yield lambda: bool(got)
+    except BaseException:
+        raised = True
+        raise
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if got and not raised:
+            signal.raise_signal(got[0])
 
 
 def _collect(futures: list, progress: Progress, stopped) -> list:
