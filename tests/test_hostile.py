@@ -148,6 +148,60 @@ def test_every_stop_signal_stops_everything_cleanly(tmp_path, sig, mode):
     assert read_log(out / "run.mcap").complete
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_stops_that_keep_coming_until_the_launcher_has_exited_change_nothing(tmp_path, sig):
+    """Ctrl-C pressed again and again: the first stop stops everything, the others (one
+    every 50 ms until the launcher has exited, its interpreter's finalization included,
+    where Python gives a signal its default action back) change nothing. Before, the
+    launcher then died by the signal, with no line."""
+    proc, log = walking_launcher(tmp_path, settle=0.5)
+    sent = 0
+    while proc.poll() is None and sent < 1200:
+        proc.send_signal(sig)
+        sent += 1
+        time.sleep(0.05)
+    proc.wait(10)
+    assert sent > 3 and proc.returncode == 0, (sent, proc.returncode, log.read_text())
+    assert rosutil.no_leftover_processes() == []
+    out = tmp_path / "run"
+    for f in [log, *(out / "logs").glob("*.log")]:
+        assert "Traceback" not in f.read_text(), f
+    assert read_log(out / "run.mcap").complete
+
+
+SLOW_TO_STOP = """
+import signal, sys, time
+def stop(*_):
+    time.sleep(0.5)                     # an orderly stop takes its time
+    open(sys.argv[1], "w").write("stopped")
+    sys.exit(0)
+signal.signal(signal.SIGINT, stop)
+time.sleep(60)
+"""
+
+
+def test_a_stopped_bench_stops_its_child_and_waits_for_it(tmp_path):
+    """``biped-ros bench`` stopped while a launch (or a ping) of its own runs: the child gets
+    SIGINT and is waited for; subprocess.run would have SIGKILLed it 0.25 s later, and a
+    launcher killed so leaves its nodes running after the bench has exited."""
+    from biped_bringup.tools.ros_bench import run_child
+
+    def interrupt(*_):
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    signal.setitimer(signal.ITIMER_REAL, 1.0)       # the stop, while the child runs
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_child([rosutil.PY, "-c", SLOW_TO_STOP, str(tmp_path / "end")],
+                      dict(os.environ), 60)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert (tmp_path / "end").read_text() == "stopped"
+    assert time.monotonic() - t0 > 1.4
+
+
 def test_a_launch_stopped_while_its_nodes_start_is_clean_and_says_what_it_kept(tmp_path):
     """Ctrl-C as soon as the recorder's process exists (it still imports its modules): the
     nodes stop without a traceback, and the launcher says whether a log was written."""

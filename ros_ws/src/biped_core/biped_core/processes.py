@@ -78,7 +78,15 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
         sys.exit(stopped_status)
     finally:
         sys.unraisablehook = sys.__unraisablehook__
-    return main()
+    try:
+        return main()
+    finally:
+        # The program's work is over. As the interpreter finalizes, Python gives each signal
+        # whose handler was Python's its default action back, and SIGINT's kills the process:
+        # a stop that came then (a second Ctrl-C, 0.9-1.3 s after the first to `biped-ros
+        # launch`) ended it by signal, with no line. Ignored, a stop now changes nothing.
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def _stopped_while_starting() -> bool:

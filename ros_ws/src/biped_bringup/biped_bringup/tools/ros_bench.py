@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -29,6 +30,34 @@ def demo_scenario() -> Path:
     return Path(get_package_share_directory("biped_bringup")) / "config" / name
 
 
+def run_child(cmd: list[str], env: dict, timeout: float, check: bool = False,
+              preexec_fn=None) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd)`` with its output captured, except that a stop of this command
+    (KeyboardInterrupt) is a stop of the child too: SIGINT, and the child is waited for (at
+    most a node's stop deadline and some). ``subprocess.run`` would SIGKILL it 0.25 s
+    later: a launcher killed so left its nodes to end by themselves, seconds after this
+    command had exited, and its own shared memory in /dev/shm (measured: a SIGTERM to
+    ``biped-ros bench`` during a launch)."""
+    from biped_bringup.nodeutil import STOP_DEADLINE
+    with subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True, preexec_fn=preexec_fn) as proc:
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except BaseException:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            try:
+                proc.communicate(timeout=STOP_DEADLINE + 5)
+            except BaseException:           # it does not stop, or a further stop of this one
+                proc.kill()
+                raise
+            raise
+    done = subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+    if check:
+        done.check_returncode()
+    return done
+
+
 def launch_stats(scenario: Path, *extra: str) -> dict:
     """The simulator's statistics (sim_stats.json) of one launch of ``scenario`` (on a free
     domain the launcher claims itself), the controller's (controller_stats.json) under
@@ -36,9 +65,8 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
     env["BIPED_QUIET_DOMAIN"] = "1"
     with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.run([sys.executable, "-m", "biped_bringup.tools.cli", "launch",
-                               "--scenario", str(scenario), "--out", tmp, *extra], env=env,
-                              capture_output=True, text=True, timeout=900)
+        proc = run_child([sys.executable, "-m", "biped_bringup.tools.cli", "launch",
+                          "--scenario", str(scenario), "--out", tmp, *extra], env, 900)
         if proc.returncode != 0:
             raise RuntimeError(f"the benchmark run failed: {proc.stdout[-500:]}"
                                f"{proc.stderr[-500:]}")
@@ -213,10 +241,9 @@ def roundtrip_floor(exchanges: int = 3000, runs: int = 3, rt_priority: int = 0,
                              *mode], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, preexec_fn=setup(T.CONTROLLER_NODE))
     try:
-        out = [parse(subprocess.run([sys.executable, "-m", "biped_bringup.tools.pingpong",
-                                     "ping", str(exchanges), *mode], env=env,
-                                    capture_output=True, text=True, timeout=300, check=True,
-                                    preexec_fn=setup(T.SIM_NODE)).stdout)
+        out = [parse(run_child([sys.executable, "-m", "biped_bringup.tools.pingpong", "ping",
+                                str(exchanges), *mode], env, 300, check=True,
+                               preexec_fn=setup(T.SIM_NODE)).stdout)
                for _ in range(runs)]
     finally:
         echo.terminate()
