@@ -513,6 +513,45 @@ def test_a_stop_that_an_import_wraps_in_another_error_is_a_stop(tmp_path, module
     assert proc.stdout == "" and proc.stderr.strip() == line
 
 
+SWALLOWED = """
+import os, signal, time
+class Finalized:
+    def __del__(self):                      # Python runs the stop's handler in here...
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1)                       # ...and drops what it raises
+def work():
+    Finalized()
+    print("done", flush=True)
+    time.sleep(2)
+    print("still going", flush=True)
+def main():
+    from biped_core.commands import exit_status
+    return exit_status("fake", work)
+"""
+
+
+def test_a_stop_that_a_library_swallows_still_ends_the_command_as_stopped(tmp_path):
+    """A command's stop raises KeyboardInterrupt wherever its main thread is. Python drops
+    one raised in a finalizer (and prints "Exception ignored in ..."), and so does library
+    code that catches every exception: the command went on to the end and ended with status
+    0. It still goes on (nothing tells it to stop), but ends with 130 and its line, and
+    nothing else on stderr."""
+    (tmp_path / "fake_swallow.py").write_text(SWALLOWED)
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; "
+            f"sys.exit(run('fake_swallow:main', 130, 'fake: interrupted', interrupt=True))")
+    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout == "done\nstill going\n"
+    assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
+    swallowed = tmp_path / "fake_swallowed.py"
+    swallowed.write_text("import os, signal\ndef main():\n    try:\n"
+                         "        os.kill(os.getpid(), signal.SIGTERM)\n"
+                         "    except BaseException:\n        pass\n    return 0\n")
+    proc = subprocess.run([rosutil.PY, "-c", code.replace("fake_swallow:", "fake_swallowed:")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
+
+
 def test_a_missing_module_still_says_the_workspace_is_not_sourced(tmp_path):
     (tmp_path / "fake_missing.py").write_text(
         "from biped_core.processes import not_sourced\ntry:\n    import no_such_module_here\n"

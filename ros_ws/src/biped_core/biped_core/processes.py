@@ -42,10 +42,23 @@ def _stop(signum, _frame) -> None:
         raise _StoppedWhileStarting     # changes nothing
 
 
+_interrupts: list[int] = []
+
+
+def _interrupt(signum, _frame) -> None:
+    """A command's stop handler (``run(interrupt=True)``): KeyboardInterrupt, as Ctrl-C's own,
+    and a note of the stop, so that one a library swallows (Python code that catches every
+    exception, a finalizer Python runs between two bytecodes: the handler raises wherever
+    the main thread is) still ends the command as stopped."""
+    _interrupts.append(signum)
+    raise KeyboardInterrupt
+
+
 def _unraisable(info) -> None:
     """A stop raised where Python cannot propagate it (a callback of importlib's module
-    locks: "Exception ignored in ...") is not printed: ``run`` sees it in ``_stops_seen``."""
-    if not isinstance(info.exc_value, _StoppedWhileStarting):
+    locks, a finalizer: "Exception ignored in ...") is not printed: ``run`` sees it in
+    ``_stops_seen`` or ``_interrupts``."""
+    if not isinstance(info.exc_value, (_StoppedWhileStarting, KeyboardInterrupt)):
         sys.__unraisablehook__(info)
 
 
@@ -54,7 +67,9 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
     """Import ``"module:function"`` with stop signals handled and return what the function
     returns. A stop during the import exits with ``stopped_status`` after printing
     ``stopped_line`` (if any) on stderr. Afterwards the handlers there were are restored,
-    or with ``interrupt`` every stop signal raises KeyboardInterrupt."""
+    or with ``interrupt`` every stop signal raises KeyboardInterrupt (``_interrupt``); a
+    program that then returns 0 although a stop came (a library swallowed it) ends with
+    ``stopped_status`` and ``stopped_line`` all the same."""
     previous = {}
     module, _, function = target.partition(":")
     sys.unraisablehook = _unraisable
@@ -69,7 +84,7 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
         if _stopped_while_starting():   # however the import wrapped the stop, or swallowed it
             raise _StoppedWhileStarting
         for sig, handler in previous.items():
-            signal.signal(sig, signal.default_int_handler if interrupt else handler)
+            signal.signal(sig, _interrupt if interrupt else handler)
     except _StoppedWhileStarting:
         for sig in STOP_SIGNALS:             # a second signal now changes nothing
             signal.signal(sig, signal.SIG_IGN)
@@ -77,9 +92,15 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
             say(stopped_line)
         sys.exit(stopped_status)
     finally:
-        sys.unraisablehook = sys.__unraisablehook__
+        if not interrupt:
+            sys.unraisablehook = sys.__unraisablehook__
     try:
-        return main()
+        code = main()
+        if _interrupts and not code:        # a stop the program never saw
+            if stopped_line:
+                say(stopped_line)
+            return stopped_status
+        return code
     finally:
         # The program's work is over. As the interpreter finalizes, Python gives each signal
         # whose handler was Python's its default action back, and SIGINT's kills the process:
