@@ -455,12 +455,15 @@ def test_a_stop_while_a_program_still_imports_its_modules_is_clean(sig):
 
 @pytest.mark.parametrize("cmd, line", [
     (["biped-ros", "status"], "biped-ros: interrupted"),
-    (["biped", "simulate", "--gait", "gait1", "--steps", "200"], "biped: interrupted")])
+    (["biped", "simulate", "--gait", "gait1", "--steps", "5000"], "biped: interrupted")])
 def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
     """A SIGTERM at eight moments from the handlers' installation to well into the work:
     the whole start, the command's own imports after ``processes.run`` has returned its
     main included (``biped-ros`` imported numpy there, outside ``exit_status``, and a stop
-    then ended with a KeyboardInterrupt traceback), ends with status 130 and one line."""
+    then ended with a KeyboardInterrupt traceback), ends with status 130 and one line.
+    5000 steps (18 s here), so that the work outlasts the last moment on any machine: 200
+    steps printed their table 1.72 s after the start on a fresh clone here, and a stop
+    after a command's work has ended changes nothing (``processes.run``)."""
     env = rosutil.env_for(rosutil.fresh_domain())
     for delay in (0.05, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3):
         code, text, _ = _stopped(cmd, env, signal.SIGTERM, delay)
