@@ -639,14 +639,17 @@ def test_status_reports_the_latest_step(tmp_path):
         assert rosutil.spin_until(c, lambda: len(c.impacts) >= 12, 60)
         before = c.impacts[-1].step_index
         proc = biped_ros("status", env=rosutil.env_for(system.domain_id))
-        rosutil.spin_until(c, lambda: False, 0.2)
-        after = c.impacts[-1].step_index
-    assert proc.returncode == 0, proc.stderr
-    st = json.loads(proc.stdout)
+        assert proc.returncode == 0, proc.stderr
+        step = json.loads(proc.stdout)["gait_status"]["next_step"]
+        # A step the walk has reached: once this client has taken the impacts that waited
+        # while the command ran (seconds of them on a loaded machine: 0.2 s of spinning
+        # once took it to step 40 of the status's 50).
+        reached = rosutil.spin_until(c, lambda: c.impacts[-1].step_index + 1 >= step, 30)
+        assert reached, (step, c.impacts[-1].step_index)
     # Not the first status of the run, nor a stale one: a step of the command's lifetime
-    # (the walk goes on while the command starts and stops).
-    # (The status names the step being walked, one past the last impact.)
-    assert before <= st["gait_status"]["next_step"] <= after + 1 and before >= 10
+    # (the walk goes on while the command starts and stops; the status names the step
+    # being walked, one past the last impact).
+    assert before <= step and before >= 10
 
 
 # ---- 9. damaged logs -----------------------------------------------------------------------
