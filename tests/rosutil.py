@@ -137,6 +137,22 @@ def no_leftover_processes() -> list[str]:
     return session_processes()
 
 
+def signal_state(pid: int) -> str:
+    """Each thread of process ``pid`` with its signal masks from /proc (pending, blocked,
+    ignored, caught; hexadecimal, bit N-1 for signal N): why a stop was not taken."""
+    lines = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*")):
+        try:
+            fields = (task / "status").read_text().splitlines()
+            name = (task / "comm").read_text().strip()
+        except OSError:                     # the thread has ended
+            continue
+        masks = [" ".join(f.split()) for f in fields
+                 if f.startswith(("SigPnd", "ShdPnd", "SigBlk", "SigIgn", "SigCgt"))]
+        lines.append(f"{task.name} {name}: {' '.join(masks)}")
+    return "\n".join(lines)
+
+
 def shared_memory(pids) -> list[str]:
     """Fast DDS's participant segments of processes ``pids`` (``dds_shm.own_segments``)."""
     from biped_bringup.dds_shm import own_segments

@@ -421,7 +421,8 @@ print("not stopped")
 
 def _stopped(cmd, env, sig, delay: float = 0.0) -> tuple[int, str, str]:
     """``cmd`` started and sent ``sig`` ``delay`` s after it handles stop signals: its exit
-    status, its output, and its memory map when it began to handle them."""
+    status, its output (and, if it still ran 5 s after the signal, its threads' signal
+    state then), and its memory map when it began to handle them."""
     from biped_core.processes import handles_stop
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
@@ -432,7 +433,12 @@ def _stopped(cmd, env, sig, delay: float = 0.0) -> tuple[int, str, str]:
         loaded = Path(f"/proc/{proc.pid}/maps").read_text()
         time.sleep(delay)
         proc.send_signal(sig)
-        text, _ = proc.communicate(timeout=30)
+        try:
+            text, _ = proc.communicate(timeout=5)
+        except subprocess.TimeoutExpired:       # still running: how its threads took the stop
+            state = rosutil.signal_state(proc.pid)
+            text, _ = proc.communicate(timeout=25)
+            text += f"\n{sig!r} sent {delay} s after the handlers; 5 s later:\n{state}"
     finally:
         proc.kill()
     return proc.returncode, text, loaded
@@ -467,7 +473,7 @@ def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
     env = rosutil.env_for(rosutil.fresh_domain())
     for delay in (0.05, 0.15, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3):
         code, text, _ = _stopped(cmd, env, signal.SIGTERM, delay)
-        assert (code, text.strip()) == (130, line), (delay, text[-800:])
+        assert (code, text.strip()) == (130, line), (delay, text[-1500:])
 
 
 FAKE_EXTENSION = """
