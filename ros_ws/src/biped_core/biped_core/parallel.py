@@ -124,17 +124,13 @@ def _stops_deferred():
         for sig in STOP_SIGNALS:
             if callable(signal.getsignal(sig)):
                 previous[sig] = signal.signal(sig, lambda signum, _frame: got.append(signum))
-    raised = False
     try:
         yield lambda: bool(got)
-    except BaseException:
-        raised = True
-        raise
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if got and not raised:
-            signal.raise_signal(got[0])
+    if got:                             # reached only when the block ended without raising
+        signal.raise_signal(got[0])
 
 
 def _collect(futures: list, progress: Progress, stopped) -> list:
