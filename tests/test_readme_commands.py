@@ -17,13 +17,16 @@ QUICK = (("biped", "gait", "list"), ("biped", "gait", "check"), ("biped", "gains
          ("biped", "simulate"))
 
 
+def readme_blocks() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"^```[a-z]*\n(.*?)^```", text, flags=re.S | re.M)
+
+
 def readme_commands() -> list[list[str]]:
     """Each command line of the README's code blocks, as argv: comments dropped, optional
     ``[...]`` parts kept, the first of ``a|b`` alternatives, ``<placeholders>`` filled."""
-    text = (ROOT / "README.md").read_text()
-    blocks = re.findall(r"^```[a-z]*\n(.*?)^```", text, flags=re.S | re.M)
     out = []
-    for block in blocks:
+    for block in readme_blocks():
         for line in block.splitlines():
             line = line.split(" # ")[0].split("  #")[0].strip()
             for part in line.split("; "):
@@ -69,3 +72,32 @@ def test_the_quick_documented_commands_run(argv):
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip()
+
+
+def shown_outputs() -> list[tuple[list[str], list[str]]]:
+    """The blocks that show a quick command and what it prints: (its argv, the printed lines
+    the block gives; ``...`` stands for lines left out)."""
+    out = []
+    for block in readme_blocks():
+        first, *rest = block.splitlines() or [""]
+        shown = [line for line in rest if line.strip() and line.strip() != "..."
+                 and not line.startswith(PROGRAMS)]
+        argv = shlex.split(first) if first.startswith(PROGRAMS) else []
+        if shown and any(tuple(argv[:len(q)]) == q for q in QUICK):
+            out.append((argv, shown))
+    return out
+
+
+def test_the_readme_has_shown_outputs():
+    assert shown_outputs()
+
+
+@pytest.mark.parametrize("argv, shown", shown_outputs(), ids=lambda a: " ".join(a)[:60])
+def test_the_output_the_readme_shows_is_what_the_command_prints(argv, shown):
+    """A README example that shows a command's output (the physical-validity verdict of a
+    K1 walk) shows what the command prints now, line for line (it once showed an older
+    wording of the verdict line)."""
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    printed = proc.stdout.splitlines()
+    for line in shown:
+        assert line in printed, (line, proc.stdout[-1500:])
