@@ -45,6 +45,17 @@ def test_biped_goal_not_reached_is_1_with_a_failed_line():
     assert "Traceback" not in proc.stderr
 
 
+def test_biped_a_walk_that_breaks_a_constraint_is_a_result_with_status_0():
+    """The naive switch gait 2 -> gait 1 slips in step 4: the walk and its verdict are what
+    the command computes (exit 0, the verdict on stdout and in --json); `biped-ros launch`
+    ends such a run with 1 (``test_biped_ros_a_run_that_falls_is_1...``)."""
+    proc = run(["biped", "transition", "simulate", "--from", "gait2", "--to", "gait1",
+                "--baseline", "naive"])
+    assert proc.returncode == 0, proc.stderr
+    assert last_line(proc.stdout).endswith("NOT physically valid"), proc.stdout[-500:]
+    assert proc.stderr == ""
+
+
 @pytest.mark.ros
 def test_biped_ros_bad_input_is_2_before_anything_starts(tmp_path):
     out = tmp_path / "run"
@@ -80,6 +91,20 @@ def test_biped_ros_a_run_that_falls_is_1_and_its_report_says_so(tmp_path):
     rep = run(["biped", "report", str(out / "run.mcap"), "--out", str(tmp_path / "rep")])
     said = rep.stdout + rep.stderr
     assert "the run FELL: step 1" in said and "Traceback" not in said, said
+    assert no_leftover_processes() == []
+
+
+def test_biped_ros_a_run_that_breaks_a_constraint_is_1_with_one_line(tmp_path):
+    """A walk that breaks a physical limit and walks on (gait 1 with a torque delay of two
+    ticks: its swing foot dips 0.34 mm below the ground after each lift-off) reaches its
+    STEP_LIMIT, and the launch still ends with 1 and one line naming the first violation."""
+    proc = run(["biped-ros", "launch", "--out", str(tmp_path / "run"), "--delay-ticks", "2",
+                "--scenario", scenario(tmp_path, "gait: gait1\nsteps: 3\n")])
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "STEP_LIMIT after 3 steps" in proc.stdout, proc.stdout
+    line = last_line(proc.stderr)
+    assert line.startswith("biped-ros: the run broke a physical limit"), proc.stderr
+    assert "swing-foot height" in line and "Traceback" not in proc.stderr
     assert no_leftover_processes() == []
 
 
