@@ -48,6 +48,10 @@ def _plant(p: argparse.ArgumentParser) -> None:
                    help="scale plant parameters by 1 + REL, e.g. m3=+0.10 L1=-0.05")
     g.add_argument("--delay-ticks", type=int, default=0, metavar="N",
                    help="the plant applies the torque command of N ticks ago (sampled mode)")
+    g.add_argument("--compensate-delay", type=int, default=0, metavar="N",
+                   help="the controller predicts the state each command acts on, N ticks "
+                        "ahead on its design model, across the impact (delay compensation, "
+                        "sampled mode; 0: none)")
     g.add_argument("--free-running", type=float, metavar="P",
                    help="the free-running ROS loop's drives: each step's first command acts "
                         "at once, then each tick's torque is the previous tick's command, or "

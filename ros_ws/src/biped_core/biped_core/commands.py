@@ -54,7 +54,8 @@ def conditions(args, params):
     from .model_error import walk_mode
     from .plants import conditions as make
     cond = make(params, args.engine, args.plant_params, args.model_error, args.delay_ticks,
-                args.saturate, args.noise, args.noise_seed, args.gains, args.free_running)
+                args.saturate, args.noise, args.noise_seed, args.gains, args.free_running,
+                args.compensate_delay)
     return cond, walk_mode(cond, args.mode)
 
 

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from . import constraints as C
+from .delay_compensation import DelayPredictor
 from .errors import InputError
 from .hybrid import Simulator
 from .library import GaitLibrary
@@ -97,6 +98,8 @@ def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, 
     cond = cond or Conditions()
     g = lib.gait(gait)
     sim = Simulator.from_params(params, cond.plant, cond.noise.sensor())
+    if cond.compensate_delay:
+        sim.predictor = DelayPredictor(sim.controller.model, cond.compensate_delay)
     settings = StepSettings.from_params(params, g.step_duration, mode=mode, rtol=tol, atol=tol,
                                         record_dt=record_dt)
     engine, rate = cond.plant.engine, settings.control_rate

@@ -26,6 +26,7 @@ from typing import Callable
 import numpy as np
 
 from .control import Controller, Output
+from .delay_compensation import DelayPredictor
 from .errors import InputError
 from .events import EventCache, advance
 from .integrator import ClosedLoopDOP853
@@ -56,6 +57,7 @@ class Simulator:
         self.events = EventCache(model)
         self._plant: TickPlant | None = None
         self._last_cost = float("nan")
+        self.predictor: DelayPredictor | None = None   # delay compensation (sampled mode)
 
     @classmethod
     def from_params(cls, params, plant: PlantSpec | None = None,
@@ -128,11 +130,10 @@ class Simulator:
 
     def require_continuous(self) -> None:
         """InputError unless the plant can be integrated in the continuous mode."""
-        if walks_sampled(self.spec, self.sensor.active):
-            raise InputError("the MuJoCo engines, a torque delay, saturation, deadline misses "
-                             "and measurement noise act at the control rate: use the sampled "
-                             "mode "
-                             "(--mode sampled)")
+        if walks_sampled(self.spec, self.sensor.active) or self.predictor is not None:
+            raise InputError("the MuJoCo engines, a torque delay, saturation, deadline misses, "
+                             "measurement noise and delay compensation act at the control "
+                             "rate: use the sampled mode (--mode sampled)")
 
     def _continuous(self, x_plus, output, settings, ts, xs, loads) -> str:
         events = self.events(settings)
@@ -201,6 +202,8 @@ class Simulator:
             plant = self.plant(settings)
             if carry is not None:
                 plant.start_carry = carry
+            if self.predictor is not None:
+                self.predictor.restart()
             return plant.reset(x_minus0)
         self.require_continuous()
         return self.model.impact(as_state(x_minus0, "initial state"))
@@ -217,17 +220,24 @@ class Simulator:
             return self.simulate_step(x_plus, out, settings), out
         plant = self.plant(settings)
         out = output_of(self.sensor.measure(plant.x))
-        return self._ticks(plant, out, output_of if rebuild else None), out
+        return self._ticks(plant, out, output_of if rebuild else None, output_of), out
 
-    def _ticks(self, plant: TickPlant, output: Output, output_of=None) -> StepRecord:
+    def _ticks(self, plant: TickPlant, output: Output, output_of=None,
+               next_output=None) -> StepRecord:
         """The step on the plant: the torque of the measured state, held one tick; the
         output built again (``output_of``) at the tick the plant's impact has resolved
-        at, if that is not the step's first (``TickPlant.impact_settled``)."""
+        at, if that is not the step's first (``TickPlant.impact_settled``). With a
+        ``predictor``, the torque of the state it will act on (``next_output`` builds the
+        output of the next step from its first state; None: this step's output)."""
         while True:
             if output_of is not None and plant.step_time > 0.0 and plant.impact_settled():
                 output = output_of(self.sensor.measure(plant.x))
             try:
-                u = self.controller.torque(output, self.sensor.measure(plant.x))
+                x = self.sensor.measure(plant.x)
+                u = self.controller.torque(output, x) if self.predictor is None else \
+                    self.predictor.command(self.controller, output,
+                                           next_output or (lambda _x, o=output: o), x,
+                                           plant.step, plant.stance, plant.settings)
             except np.linalg.LinAlgError as exc:
                 return plant.abort(f"integration failed: {exc}")
             if not np.all(np.isfinite(u)):

@@ -177,22 +177,28 @@ class Conditions:
     """Everything a walk runs on and sees that is not the design model: its plant, the noise
     on what the controller and the supervisor measure, and which gains an engine with an
     orbit of its own walks with (``own``: the library's for that engine, if it holds them;
-    ``rigid``: the design model's)."""
+    ``rigid``: the design model's), and the delay the controller compensates."""
 
     plant: PlantSpec = field(default_factory=PlantSpec)
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     gains: str = "own"
+    compensate_delay: int = 0       # the ticks of delay the controller predicts over
+                                    # (``delay_compensation``; 0: none)
     step_to_step: bool = False      # judge convergence by the step-to-step change even where
                                     # the orbit is known (a sweep judges all points alike)
 
     def __post_init__(self):
         if self.gains not in GAINS:
             raise InputError(f"unknown gains {self.gains!r}; expected one of {', '.join(GAINS)}")
+        if not 0 <= self.compensate_delay <= MAX_DELAY_TICKS:
+            raise InputError(f"--compensate-delay: ticks in [0, {MAX_DELAY_TICKS}], got "
+                             f"{self.compensate_delay}")
 
     @property
     def nominal(self) -> bool:
-        """The design model itself, measured exactly."""
-        return self.plant.is_design_model and not self.noise.active
+        """The design model itself, measured exactly, under the plain controller."""
+        return self.plant.is_design_model and not self.noise.active and \
+            not self.compensate_delay
 
     @property
     def stochastic(self) -> bool:
@@ -209,17 +215,19 @@ class Conditions:
         return {**self.plant.describe(params),
                 "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
                           "seed": self.noise.seed},
-                "gains": self.gains}
+                "gains": self.gains, "compensate_delay": self.compensate_delay}
 
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
                delay_ticks: int = 0, saturate: bool = False, noise=(0.0, 0.0),
                noise_seed: int = 0, gains: str = "own",
-               free_running: float | None = None) -> Conditions:
+               free_running: float | None = None, compensate_delay: int = 0) -> Conditions:
     """``Conditions`` from the options of a command (``--engine``, ``--plant-params``,
     ``--model-error NAME=REL ...``, ``--delay-ticks``, ``--saturate``, ``--noise ANGLE RATE``,
-    ``--noise-seed`` (which also seeds the misses), ``--gains``, ``--free-running``)."""
+    ``--noise-seed`` (which also seeds the misses), ``--gains``, ``--free-running``,
+    ``--compensate-delay``)."""
     from .params import parse_model_error
     spec = PlantSpec.from_options(params, engine, plant_params, parse_model_error(model_error),
                                   delay_ticks, saturate, free_running, noise_seed)
-    return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains)
+    return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains,
+                      int(compensate_delay))

@@ -87,6 +87,8 @@ def plant_line(plant: dict, gains_of: str | None = None) -> str:
                      f"(seed {noise['seed']})")
     if gains_of:
         parts.append(f"gains of {gains_of}")
+    if plant.get("compensate_delay"):
+        parts.append(f"the controller compensates {plant['compensate_delay']} ticks of delay")
     return "plant: " + ", ".join(parts)
 
 

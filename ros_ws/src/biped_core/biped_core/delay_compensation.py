@@ -1,0 +1,99 @@
+"""Delay compensation: the controller predicts, on its own design model, the state its command
+will act on (a predictor in the manner of Smith's), across the step's impact.
+
+Under a torque delay of d ticks (``actuators``) the command sent at tick k acts at tick
+k + d, after the d commands still in flight. Without compensation a delay of two ticks or
+more breaks every walk of gait 1: the first d ticks after each impact get the old step's last
+commands (the same physical joints, relabeled), and the new swing foot dips below the
+ground just after lift-off. The predictor integrates the design model from the measured
+state under the commands in flight:
+
+* if the step goes on over them, the command is the control law (eq. 11) at the predicted
+  state x(k + d);
+* if the step's impact comes among them, the command acts in the next step: it is the law at
+  the predicted post-impact state x+ (eq. 3), for the output built from it (eq. 12) with
+  this step's plan (its beta; the supervisor plans the next step only at the measured
+  impact), in this step's joint convention, which the drives relabel at the impact.
+
+Exact on the design model itself (the predictor and the plant are one integrator); under
+model error or noise it predicts with the model's error. The ROS controller does not have it.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable
+
+import numpy as np
+
+from .control import Controller, Output
+from .model import BipedModel, relabel_torque
+from .plant import TickPlant
+from .settings import StepSettings
+
+
+class DelayPredictor:
+    """The commands a controller has in flight for a delay of ``ticks`` ticks, and the
+    command to send now for the state it will act on (``command``)."""
+
+    def __init__(self, model: BipedModel, ticks: int):
+        if ticks < 1:
+            raise ValueError("a delay to compensate is a number of ticks >= 1")
+        self.model = model
+        self.ticks = int(ticks)
+        self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first
+        self._stance: int | None = None                # the convention they are in
+        self._plant: TickPlant | None = None
+
+    def restart(self) -> None:
+        """A new run: nothing in flight (its first command fills the drives' line)."""
+        self._sent.clear()
+        self._stance = None
+
+    def switch_stance(self, old: int, new: int) -> None:
+        """An impact: the commands in flight act on the same physical joints, in the new
+        stance's convention (as ``Actuators.switch_stance``)."""
+        self._sent = deque((relabel_torque(u, old, new) for u in self._sent),
+                           maxlen=self.ticks)
+
+    def _predictor(self, settings: StepSettings) -> TickPlant:
+        if self._plant is None:
+            from .rigid import Plant
+            self._plant = Plant(self.model, settings, None)
+        self._plant.configure(settings)
+        return self._plant
+
+    def command(self, controller: Controller, output: Output,
+                next_output: Callable[[np.ndarray], Output], x: np.ndarray, step: int,
+                stance: int, settings: StepSettings) -> np.ndarray:
+        """The torque to send at the measured state ``x`` of step ``step`` (stance
+        ``stance``): the law at the state it will act on. ``next_output`` builds the
+        output of a step from its first state."""
+        if self._stance is not None and stance != self._stance:
+            self.switch_stance(self._stance, stance)
+        self._stance = stance
+        target, out, relabel = x, output, None
+        if self._sent:
+            pred = self._predictor(settings)
+            pred.begin(x, step, stance)
+            for u in self._sent:
+                res = pred.tick(u)
+                if res.record is not None:
+                    break
+            else:
+                res = None
+            if res is None:
+                target = pred.x
+            elif res.impact is not None:
+                target = res.impact.x_plus
+                out, relabel = next_output(target), (1 - stance, stance)
+        u = controller.torque(out, target)
+        if relabel is not None:
+            u = relabel_torque(u, *relabel)
+        self._send(u)
+        return u
+
+    def _send(self, u: np.ndarray) -> None:
+        if not self._sent:                  # a run's first command fills the drives' line
+            self._sent.extend([u] * self.ticks)
+        else:
+            self._sent.append(u)

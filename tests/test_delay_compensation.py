@@ -1,0 +1,78 @@
+"""Delay compensation (``biped_core.delay_compensation``): the controller's prediction of the
+state each command acts on, exact on the design model, and what it does to a delayed walk."""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from biped_core.control import event_output
+from biped_core.delay_compensation import DelayPredictor
+from biped_core.experiments import perturbation_experiment
+from biped_core.hybrid import Simulator
+from biped_core.model import NU
+from biped_core.modes import SimMode
+from biped_core.plants import Conditions, PlantSpec
+from biped_core.settings import StepSettings
+
+
+def _walk(params, library, delay: int, compensate: int, steps: int = 15) -> dict:
+    cond = Conditions(PlantSpec(delay_ticks=delay), compensate_delay=compensate)
+    return perturbation_experiment(params, library, "gait1", 0.03, "adaptive", steps,
+                                   mode=SimMode.SAMPLED, cond=cond)[0]
+
+
+@pytest.mark.parametrize("delay", [2, 8])
+def test_a_compensated_delay_walks_valid_where_the_plain_controller_breaks_a_limit(
+        params, library, delay):
+    """Gait 1 from a 0.03 rad/s start: with the delay alone its swing foot dips below the
+    ground in step 2 (-0.34 mm at 2 ticks, -9.1 mm at 8); compensated, every step is valid
+    and the walk settles (7 and 9 steps)."""
+    plain = _walk(params, library, delay, 0)
+    assert not plain["physically_valid"]
+    assert plain["first_violation"]["constraint"] == "swing-foot height"
+    assert plain["first_violation"]["step"] == 2
+    fixed = _walk(params, library, delay, delay)
+    assert fixed["physically_valid"] and fixed["fell"] is None, fixed["first_violation"]
+    assert fixed["steps_to_converge"] is not None and fixed["steps_to_converge"] <= 10
+    assert fixed["plant"]["compensate_delay"] == delay
+
+
+def test_the_prediction_is_the_state_the_command_acts_on_on_the_design_model(params, library):
+    """Within a step, each command is the law at the state the plant is in d ticks later:
+    the predictor and the plant are one integrator, so the two agree to rounding."""
+    d = 3
+    g = library.gait("gait1")
+    settings = StepSettings.from_params(params, g.step_duration, mode=SimMode.SAMPLED)
+    sim = Simulator.from_params(params, PlantSpec(delay_ticks=d))
+    sim.predictor = DelayPredictor(sim.controller.model, d)
+    targets = []
+    law = sim.controller.torque
+    sim.controller.torque = lambda out, x: (targets.append(np.array(x)), law(out, x))[1]
+    x_plus = sim.start(g.x_star, settings).x_plus
+    rec, _ = sim.walk_step(x_plus, lambda x: event_output(x, g.x_star, np.zeros(NU)),
+                           settings)
+    assert rec.impacted
+    n = len(rec.x) - 1                           # the ticks of the step (the last: x-)
+    assert len(targets) == n
+    within = range(1, n - d)                     # the first tick fills the line
+    errors = [np.abs(targets[k] - rec.x[k + d]).max() for k in within]
+    assert max(errors) < 1e-12, max(errors)
+    # The last d commands act in the next step: the law at the predicted x+.
+    x_next = rec.impact.x_plus
+    assert all(np.abs(t - x_next).max() < 1e-9 for t in targets[n - d:])
+
+
+@pytest.mark.parametrize("args, line", [
+    (["--delay-ticks", "2", "--compensate-delay", "-1"],
+     "--compensate-delay: ticks in [0, 1000], got -1"),
+    (["--compensate-delay", "2", "--mode", "continuous"], "use the sampled mode")])
+def test_a_bad_compensation_is_refused_in_one_line(args, line):
+    """A negative count, and a compensation asked of the continuous mode (which would
+    ignore it): status 2 and one line."""
+    proc = subprocess.run(["biped", "simulate", "--gait", "gait1", *args],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("biped: error: ") and line in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and proc.stdout == ""
