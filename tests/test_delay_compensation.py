@@ -6,15 +6,21 @@ import subprocess
 
 import numpy as np
 import pytest
+import yaml
 
 from biped_core.control import event_output
 from biped_core.delay_compensation import DelayPredictor
 from biped_core.experiments import perturbation_experiment
 from biped_core.hybrid import Simulator
+from biped_core.mcaplog import read_log
 from biped_core.model import NU
 from biped_core.modes import SimMode
 from biped_core.plants import Conditions, PlantSpec
 from biped_core.settings import StepSettings
+from biped_core.supervisor import GaitSupervisor
+from biped_core.walking import walk
+
+import rosutil
 
 
 def _walk(params, library, delay: int, compensate: int, steps: int = 15) -> dict:
@@ -76,3 +82,25 @@ def test_a_bad_compensation_is_refused_in_one_line(args, line):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.startswith("biped: error: ") and line in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and proc.stdout == ""
+
+
+@pytest.mark.ros
+def test_the_ros_controller_compensates_as_the_offline_loop_does(tmp_path, params, library,
+                                                                 settings):
+    """``biped-ros launch --delay-ticks 2 --compensate-delay 2``: the controller node's
+    predictor walks gait 1 valid (without it the launch ends with 1, test_exit_status), and
+    the lockstep loop walks the offline sampled loop's steps."""
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(yaml.safe_dump({"gait": "gait1", "steps": 8}))
+    proc = rosutil.launch(tmp_path / "run", scenario,
+                          extra=("--delay-ticks", "2", "--compensate-delay", "2"))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    ros = [m.msg for m in read_log(tmp_path / "run" / "run.mcap").topic("/biped/impact")][1:]
+    sim = Simulator.from_params(params, PlantSpec(delay_ticks=2))
+    sim.predictor = DelayPredictor(sim.controller.model, 2)
+    sup = GaitSupervisor.from_params(params, library, "gait1", "adaptive",
+                                     library.references("sampled", params.control.control_rate))
+    core = walk(sim, sup, sup.reference("gait1"), 8, settings("gait1", mode="sampled"))
+    assert len(ros) == len(core.steps) == 8
+    for e, rec in zip(ros, core.steps):
+        assert np.max(np.abs(np.asarray(e.pre_impact_state) - rec.x_minus)) < 1e-6

@@ -7,4 +7,5 @@ controller_node:
     noise_seed: 0              # seed of the measurement noise
     artificial_delay: 0.0      # [s] hold every torque answer back this long
     artificial_jitter: 0.0     # [s] and by up to this much more, uniform and seeded
+    compensate_delay: 0        # [ticks] predict the state each command acts on this far ahead (0: none)
     stats_file: ""             # write the wall-clock split of the controller's ticks (JSON) here when it stops

@@ -15,7 +15,9 @@ state with seeded measurement noise (``biped_core.sensing``). ``artificial_delay
 ``artificial_jitter`` hold every answer back by that long (a uniform jitter on top, seeded)
 while the controller goes on answering the next states, as a slow link does (the answers
 keep their order), so that a free-running simulator's tolerance of late torques can be
-mapped.
+mapped. ``compensate_delay`` N: the command of each state is the law at the state it will act
+on, N ticks later, predicted on the design model across the impact
+(``biped_core.delay_compensation``), for a plant with a torque delay of N ticks.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from biped_core.processes import not_sourced
 
 try:
     import copy
+    import math
     import time
     from collections import deque
 
@@ -34,9 +37,12 @@ try:
     from biped_bringup.timing import CONTROLLER_PARTS, Split, gc_pauses, write_json
     from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.control import Controller, Output, compile_kernels
+    from biped_core.delay_compensation import DelayPredictor
     from biped_core.model import BipedModel
+    from biped_core.modes import SimMode
     from biped_core.params import load_params
     from biped_core.sensing import NoiseSpec
+    from biped_core.settings import StepSettings
     from biped_interfaces.msg import Fault, TorqueCommand
 except ImportError as exc:                           # pragma: no cover - a user's set-up error
     not_sourced("controller_node", exc)
@@ -54,6 +60,8 @@ PARAMETERS = (
     ("noise_seed", 0, "seed of the measurement noise"),
     ("artificial_delay", 0.0, "hold every torque answer back this long [s]"),
     ("artificial_jitter", 0.0, "and by up to this much more, uniform and seeded [s]"),
+    ("compensate_delay", 0, "predict the state each command acts on this many ticks ahead "
+                            "(delay compensation; 0: none)"),
     ("stats_file", "", "write the wall-clock split of the controller's ticks (JSON) here "
                        "when it stops"),
 )
@@ -68,6 +76,11 @@ class ControllerNode(Node):
         self.sensor = NoiseSpec(float(p.noise_angle), float(p.noise_rate),
                                 int(p.noise_seed)).sensor(0)
         self.delay_rng = np.random.default_rng(int(p.noise_seed))
+        self.predictor = DelayPredictor(self.controller.model, int(p.compensate_delay)) \
+            if p.compensate_delay else None
+        # A prediction spans a few ticks from the state measured: no step time limit.
+        self.predict_settings = StepSettings.from_params(params, math.inf,
+                                                         mode=SimMode.SAMPLED)
         self.held: deque = deque()         # (due [monotonic s], TorqueCommand) held back
         compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.run_id: int | None = None     # the run of the latest StepCommand
@@ -102,6 +115,8 @@ class ControllerNode(Node):
             self.plans.clear()
             self.outputs.clear()
             self.failed = False
+            if self.predictor is not None:
+                self.predictor.restart()
         # Keyed by step, with the stamp of the impact that starts it (= the stamp of the
         # step's first tick).
         self.plans[plan.step] = (T.stamp_ns(msg.header.stamp), plan)
@@ -166,8 +181,8 @@ class ControllerNode(Node):
         step = int(msg.step_index)
         rebuild = msg.step_start or msg.impact_settled      # eq. (12): h_e from this state
         out = self.outputs.get(step) if not rebuild else None
+        stamp, plan = self.plans.get(step, (None, None))
         if out is None:
-            stamp, plan = self.plans.get(step, (None, None))
             if plan is None or (msg.step_start and stamp != T.stamp_ns(msg.header.stamp)):
                 self.pending = msg          # answered once this step's StepCommand arrives
                 return
@@ -181,7 +196,9 @@ class ControllerNode(Node):
                                 f"StepCommand and x+ ({type(exc).__name__}: {exc})")
                 return
         try:
-            u = self.controller.torque(out, x)         # compiled: no numpy warning to silence
+            u = self.controller.torque(out, x) if self.predictor is None else \
+                self.predictor.command(self.controller, out, plan.output, x, step,
+                                       int(msg.stance_leg), self.predict_settings)
         except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
             self.fault(msg, f"step {step}: no torque can be computed: {exc}")
             return

@@ -16,7 +16,8 @@ state under the commands in flight:
   impact), in this step's joint convention, which the drives relabel at the impact.
 
 Exact on the design model itself (the predictor and the plant are one integrator); under
-model error or noise it predicts with the model's error. The ROS controller does not have it.
+model error or noise it predicts with the model's error. The ROS controller node uses it too
+(its parameter ``compensate_delay``).
 """
 from __future__ import annotations
 
@@ -26,8 +27,10 @@ from typing import Callable
 import numpy as np
 
 from .control import Controller, Output
+from .errors import InputError
 from .model import BipedModel, relabel_torque
 from .plant import TickPlant
+from .plants import MAX_DELAY_TICKS
 from .settings import StepSettings
 
 
@@ -36,8 +39,9 @@ class DelayPredictor:
     command to send now for the state it will act on (``command``)."""
 
     def __init__(self, model: BipedModel, ticks: int):
-        if ticks < 1:
-            raise ValueError("a delay to compensate is a number of ticks >= 1")
+        if not 1 <= ticks <= MAX_DELAY_TICKS:
+            raise InputError(f"a delay to compensate is a number of ticks in [1, "
+                             f"{MAX_DELAY_TICKS}], got {ticks}")
         self.model = model
         self.ticks = int(ticks)
         self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first

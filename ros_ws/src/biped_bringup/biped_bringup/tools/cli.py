@@ -218,6 +218,10 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                    help="the controller holds every answer back S seconds")
     g.add_argument("--controller-jitter", type=float, default=0.0, metavar="S",
                    help="and up to S seconds more, uniform and seeded")
+    g.add_argument("--compensate-delay", type=int, default=0, metavar="N",
+                   help="the controller predicts the state each command acts on, N ticks "
+                        "ahead on its design model, across the impact (delay compensation; "
+                        "0: none)")
 
 
 def build_parser() -> argparse.ArgumentParser:

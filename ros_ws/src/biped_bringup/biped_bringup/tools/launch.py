@@ -48,7 +48,8 @@ def check_inputs(args):
     library = load_library(args.library)
     (scenario or Scenario()).check(library, args.scenario or "scenario")
     cond = conditions(params, args.engine, args.plant_params, args.model_error,
-                      args.delay_ticks, args.saturate, args.noise, args.noise_seed, args.gains)
+                      args.delay_ticks, args.saturate, args.noise, args.noise_seed, args.gains,
+                      compensate_delay=args.compensate_delay)
     if cond.plant.engine != "rigid":
         params.require_mujoco()
         if args.gains == "own":
@@ -106,6 +107,7 @@ def node_parameters(args, scenario: Scenario | None, cond, out: Path) -> dict[st
         T.CONTROLLER_NODE: {**{k: v for k, v in files.items() if k == "params_file"},
                             **sensor, "artificial_delay": args.controller_delay,
                             "artificial_jitter": args.controller_jitter,
+                            "compensate_delay": cond.compensate_delay,
                             "stats_file": str((out / "controller_stats.json").resolve())},
         T.RECORDER_NODE: {"foxglove_port": args.foxglove or 0},
     }
