@@ -104,3 +104,22 @@ def test_the_ros_controller_compensates_as_the_offline_loop_does(tmp_path, param
     assert len(ros) == len(core.steps) == 8
     for e, rec in zip(ros, core.steps):
         assert np.max(np.abs(np.asarray(e.pre_impact_state) - rec.x_minus)) < 1e-6
+
+
+def test_a_bad_compensation_is_refused_by_the_launch_and_by_the_node(tmp_path):
+    """Before anything starts (no run folder), and by the controller node run alone: status
+    2 and one line."""
+    from ament_index_python.packages import get_package_prefix
+    env = rosutil.env_for(rosutil.fresh_domain())
+    out = tmp_path / "run"
+    launch = subprocess.run(["biped-ros", "launch", "--compensate-delay", "-1", "--out",
+                             str(out)], capture_output=True, text=True, timeout=120, env=env)
+    assert launch.returncode == 2 and not out.exists(), launch.stderr
+    assert launch.stderr.strip() == \
+        "biped-ros: error: --compensate-delay: ticks in [0, 1000], got -1"
+    node = f"{get_package_prefix('controller_node')}/lib/controller_node/controller_node"
+    proc = subprocess.run([node, "--ros-args", "-p", "compensate_delay:=-1"],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == \
+        "controller_node: compensate_delay: ticks in [0, 1000], got -1"

@@ -41,6 +41,7 @@ try:
     from biped_core.model import BipedModel
     from biped_core.modes import SimMode
     from biped_core.params import load_params
+    from biped_core.plants import compensated_ticks
     from biped_core.sensing import NoiseSpec
     from biped_core.settings import StepSettings
     from biped_interfaces.msg import Fault, TorqueCommand
@@ -76,8 +77,8 @@ class ControllerNode(Node):
         self.sensor = NoiseSpec(float(p.noise_angle), float(p.noise_rate),
                                 int(p.noise_seed)).sensor(0)
         self.delay_rng = np.random.default_rng(int(p.noise_seed))
-        self.predictor = DelayPredictor(self.controller.model, int(p.compensate_delay)) \
-            if p.compensate_delay else None
+        ticks = compensated_ticks(p.compensate_delay, "compensate_delay")
+        self.predictor = DelayPredictor(self.controller.model, ticks) if ticks else None
         # A prediction spans a few ticks from the state measured: no step time limit.
         self.predict_settings = StepSettings.from_params(params, math.inf,
                                                          mode=SimMode.SAMPLED)

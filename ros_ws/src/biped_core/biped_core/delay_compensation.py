@@ -30,7 +30,7 @@ from .control import Controller, Output
 from .errors import InputError
 from .model import BipedModel, relabel_torque
 from .plant import TickPlant
-from .plants import MAX_DELAY_TICKS
+from .plants import compensated_ticks
 from .settings import StepSettings
 
 
@@ -39,9 +39,8 @@ class DelayPredictor:
     command to send now for the state it will act on (``command``)."""
 
     def __init__(self, model: BipedModel, ticks: int):
-        if not 1 <= ticks <= MAX_DELAY_TICKS:
-            raise InputError(f"a delay to compensate is a number of ticks in [1, "
-                             f"{MAX_DELAY_TICKS}], got {ticks}")
+        if compensated_ticks(ticks, "a compensated delay") == 0:
+            raise InputError("a compensated delay of 0 ticks needs no predictor")
         self.model = model
         self.ticks = int(ticks)
         self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first

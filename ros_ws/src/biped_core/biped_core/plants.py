@@ -190,9 +190,7 @@ class Conditions:
     def __post_init__(self):
         if self.gains not in GAINS:
             raise InputError(f"unknown gains {self.gains!r}; expected one of {', '.join(GAINS)}")
-        if not 0 <= self.compensate_delay <= MAX_DELAY_TICKS:
-            raise InputError(f"--compensate-delay: ticks in [0, {MAX_DELAY_TICKS}], got "
-                             f"{self.compensate_delay}")
+        compensated_ticks(self.compensate_delay, "--compensate-delay")
 
     @property
     def nominal(self) -> bool:
@@ -216,6 +214,14 @@ class Conditions:
                 "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
                           "seed": self.noise.seed},
                 "gains": self.gains, "compensate_delay": self.compensate_delay}
+
+
+def compensated_ticks(ticks, what: str) -> int:
+    """The ticks of delay a controller compensates (0: none), or InputError naming ``what``
+    (the option or the parameter)."""
+    if not (isinstance(ticks, int) and 0 <= ticks <= MAX_DELAY_TICKS):
+        raise InputError(f"{what}: ticks in [0, {MAX_DELAY_TICKS}], got {ticks!r}")
+    return ticks
 
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
