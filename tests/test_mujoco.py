@@ -183,17 +183,44 @@ def test_the_librarys_engine_orbits_were_computed_from_the_shipped_settings(libr
     assert library.stale_engine_entries("mujoco", made_with(other, "mujoco")) != []
 
 
-def test_controller_and_gait_manager_import_nothing_of_any_engine():
-    """They do not know which engine runs, nor read the plant's parameters."""
-    code = ("import sys, controller_node.node, gait_manager_node.node\n"
+COMPENSATING = """
+import numpy as np
+from biped_core.control import Controller, nominal_output
+from biped_core.delay_compensation import DelayPredictor
+from biped_core.library import load_library
+from biped_core.model import BipedModel
+from biped_core.modes import SimMode
+from biped_core.params import load_params
+from biped_core.settings import StepSettings
+params, g = load_params(None), load_library(None).gait("gait1")
+model = BipedModel(params.robot)
+pred = DelayPredictor(model, 2)
+out = nominal_output(g.x_plus, g.x_star)
+st = StepSettings.from_params(params, g.step_duration, mode=SimMode.SAMPLED)
+for _ in range(3):
+    pred.command(Controller(model, params.control), out, lambda x: out, g.x_plus, 1, 0, st)
+"""
+
+
+@pytest.mark.parametrize("compensating", [False, True], ids=["plain", "compensating"])
+def test_controller_and_gait_manager_import_nothing_of_any_engine(compensating):
+    """They do not know which engine runs, nor read the plant's parameters. A controller
+    that compensates a delay integrates its own design model (``rigid`` and the
+    zero-order-hold loop of ``plant``, imported only then), and still nothing of the
+    plant's description (``plants``), of the closed loop (``hybrid``) or of MuJoCo."""
+    allowed = ("biped_core.plant",) if compensating else ()
+    code = ("import sys, controller_node.node, gait_manager_node.node\n" +
+            (COMPENSATING if compensating else "") +
             "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'mujoco' or m in "
             "('biped_core.plant', 'biped_core.plants', 'biped_core.hybrid') or "
             "m.startswith('biped_core.mujoco'))\n"
-            "print(','.join(bad))")
+            f"print(','.join(m for m in bad if m not in {allowed!r}))\n"
+            "print('rigid' if 'biped_core.rigid' in sys.modules else '')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == ""
+    assert proc.stdout.split("\n")[0] == ""
+    assert proc.stdout.strip() == ("rigid" if compensating else ""), proc.stdout
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
     for node in ("controller_node/controller_node/node.py",

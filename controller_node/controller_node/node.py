@@ -37,11 +37,10 @@ try:
     from biped_bringup.timing import CONTROLLER_PARTS, Split, gc_pauses, write_json
     from biped_bringup.waitloop import WaitLoop, lockstep_node
     from biped_core.control import Controller, Output, compile_kernels
-    from biped_core.delay_compensation import DelayPredictor
+    from biped_core.delay_compensation import DelayPredictor, compensated_ticks
     from biped_core.model import BipedModel
     from biped_core.modes import SimMode
     from biped_core.params import load_params
-    from biped_core.plants import compensated_ticks
     from biped_core.sensing import NoiseSpec
     from biped_core.settings import StepSettings
     from biped_interfaces.msg import Fault, TorqueCommand

@@ -9,6 +9,8 @@ from collections import deque
 
 import numpy as np
 
+MAX_DELAY_TICKS = 1000          # the longest torque delay: a second at 1 kHz
+
 
 class Actuators:
     """The torque the joints get for a command: the command of ``delay_ticks`` ticks ago

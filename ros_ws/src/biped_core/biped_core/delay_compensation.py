@@ -22,16 +22,26 @@ model error or noise it predicts with the model's error. The ROS controller node
 from __future__ import annotations
 
 from collections import deque
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from .actuators import MAX_DELAY_TICKS
 from .control import Controller, Output
 from .errors import InputError
 from .model import BipedModel, relabel_torque
-from .plant import TickPlant
-from .plants import compensated_ticks
 from .settings import StepSettings
+
+if TYPE_CHECKING:
+    from .plant import TickPlant
+
+
+def compensated_ticks(ticks, what: str) -> int:
+    """The ticks of delay a controller compensates (0: none), or InputError naming ``what``
+    (the option or the parameter)."""
+    if not (isinstance(ticks, int) and 0 <= ticks <= MAX_DELAY_TICKS):
+        raise InputError(f"{what}: ticks in [0, {MAX_DELAY_TICKS}], got {ticks!r}")
+    return ticks
 
 
 class DelayPredictor:
@@ -59,6 +69,8 @@ class DelayPredictor:
                            maxlen=self.ticks)
 
     def _predictor(self, settings: StepSettings) -> TickPlant:
+        """The design model's zero-order-hold loop (``rigid.Plant``, unjudged): the
+        controller's own model, imported only by a controller that compensates."""
         if self._plant is None:
             from .rigid import Plant
             self._plant = Plant(self.model, settings, None)

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import constraints as C
-from .actuators import Actuators
+from .actuators import MAX_DELAY_TICKS, Actuators
+from .delay_compensation import compensated_ticks
 from .errors import InputError
 from .model import NQ, NU, NX, BipedModel, as_state
 from .modes import Engine, choice
@@ -33,8 +34,6 @@ from .plant import TickPlant
 from .rigid import Plant
 from .sensing import NoiseSpec
 from .settings import StepSettings
-
-MAX_DELAY_TICKS = 1000          # a second at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -214,14 +213,6 @@ class Conditions:
                 "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
                           "seed": self.noise.seed},
                 "gains": self.gains, "compensate_delay": self.compensate_delay}
-
-
-def compensated_ticks(ticks, what: str) -> int:
-    """The ticks of delay a controller compensates (0: none), or InputError naming ``what``
-    (the option or the parameter)."""
-    if not (isinstance(ticks, int) and 0 <= ticks <= MAX_DELAY_TICKS):
-        raise InputError(f"{what}: ticks in [0, {MAX_DELAY_TICKS}], got {ticks!r}")
-    return ticks
 
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
