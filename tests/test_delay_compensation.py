@@ -2,6 +2,7 @@
 state each command acts on, exact on the design model, and what it does to a delayed walk."""
 from __future__ import annotations
 
+import json
 import subprocess
 
 import numpy as np
@@ -93,8 +94,9 @@ def test_the_ros_controller_compensates_as_the_offline_loop_does(tmp_path, param
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump({"gait": "gait1", "steps": 8}))
     proc = rosutil.launch(tmp_path / "run", scenario,
-                          extra=("--delay-ticks", "2", "--compensate-delay", "2"))
+                          extra=("--delay-ticks", "2", "--compensate-delay", "2", "--report"))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "every step physically valid" in proc.stdout, proc.stdout[-1500:]
     ros = [m.msg for m in read_log(tmp_path / "run" / "run.mcap").topic("/biped/impact")][1:]
     sim = Simulator.from_params(params, PlantSpec(delay_ticks=2))
     sim.predictor = DelayPredictor(sim.controller.model, 2)
@@ -123,3 +125,19 @@ def test_a_bad_compensation_is_refused_by_the_launch_and_by_the_node(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip() == \
         "controller_node: compensate_delay: ticks in [0, 1000], got -1"
+
+
+@pytest.mark.ros
+def test_the_report_of_a_delayed_demo_judges_it_by_its_own_orbit(tmp_path):
+    """The demo (gait 2, the transition to gait 1 after step 5) under a delay of 2 ticks,
+    compensated: the plant walks an orbit of its own (1.1e-5 from gait 1's reference), so
+    its report judges convergence by the step-to-step change, as the gait manager does, and
+    says when it settled (it said nothing, the reference being out of reach)."""
+    proc = rosutil.launch(tmp_path / "run", extra=("--delay-ticks", "2",
+                                                   "--compensate-delay", "2", "--report"))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((tmp_path / "run" / "report" / "summary.json").read_text())
+    assert summary["convergence"] == "step-to-step" and summary["convergence_tol"] == 2e-6
+    assert summary["converged_at_step"] is not None and summary["converged_at_step"] <= 20
+    assert f"converged at step {summary['converged_at_step']} (settled: step-to-step " \
+           f"change below 2e-06)" in proc.stdout, proc.stdout[-1500:]

@@ -162,11 +162,20 @@ def free_running(plant: dict | None) -> bool:
     return bool(plant) and not plant["lockstep"]
 
 
+def own_orbit(plant: dict | None) -> bool:
+    """Whether a run's plant walks to an orbit of its own, not the library's reference (a
+    torque delay, a robot of its own beyond its friction; as ``PlantSpec.known_orbit``):
+    such a run converges by its step-to-step change, as the gait manager judges it."""
+    return bool(plant) and plant["engine"] == "rigid" and (
+        bool(plant["torque_delay_ticks"]) or any(n != "mu" for n in plant["differs"]))
+
+
 def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
     """The step from which the step-to-step change of x^- stays below ``tol`` to the end of
     the run, counted from the transition step ``first``: convergence in the sense the gait
     manager judges a free-running run by (its ticks are not deterministic, and its orbit,
-    that of a one-tick computation delay, is not the reference)."""
+    that of a one-tick computation delay, is not the reference), and a run on a plant with
+    an orbit of its own (``own_orbit``)."""
     xs = [np.asarray(r["pre_impact_state"], dtype=float) for r in rows if r["step"] >= first - 1]
     if len(xs) < 2:
         return None
@@ -254,8 +263,8 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     valid = not violations and not reported
     plant = run_messages(log, "/biped/plant", last_run(log))
     plant = plant_summary(plant[-1]) if plant else None
-    settle = free_running(plant)
-    tol = params.feedback.settle_tol if settle else params.feedback.convergence_tol
+    settle = free_running(plant) or own_orbit(plant)
+    tol = params.feedback.settle_tol if free_running(plant) else params.feedback.convergence_tol
     if first is not None and valid and settle:
         conv = settled_at(rows, first, tol)
     elif first is not None and valid:
