@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.predictor = DelayPredictor(self.controller.model, ticks) if ticks else None
         # A prediction spans a few ticks from the state measured: no step time limit.
         self.predict_settings = StepSettings.from_params(params, math.inf,
-                                                         mode=SimMode.SAMPLED)
+                                                         mode=SimMode.SAMPLED) if ticks else None
         self.held: deque = deque()         # (due [monotonic s], TorqueCommand) held back
         compile_kernels()                  # loaded now, not on the first 1 kHz tick
         self.run_id: int | None = None     # the run of the latest StepCommand
@@ -181,8 +181,8 @@ class ControllerNode(Node):
         step = int(msg.step_index)
         rebuild = msg.step_start or msg.impact_settled      # eq. (12): h_e from this state
         out = self.outputs.get(step) if not rebuild else None
-        stamp, plan = self.plans.get(step, (None, None))
         if out is None:
+            stamp, plan = self.plans.get(step, (None, None))
             if plan is None or (msg.step_start and stamp != T.stamp_ns(msg.header.stamp)):
                 self.pending = msg          # answered once this step's StepCommand arrives
                 return
@@ -196,9 +196,11 @@ class ControllerNode(Node):
                                 f"StepCommand and x+ ({type(exc).__name__}: {exc})")
                 return
         try:
+            # A step's output is kept only while its plan is (they are dropped together);
+            # the plan's builder gives the output the predictor anticipates past the impact.
             u = self.controller.torque(out, x) if self.predictor is None else \
-                self.predictor.command(self.controller, out, plan.output, x, step,
-                                       int(msg.stance_leg), self.predict_settings)
+                self.predictor.command(self.controller, out, self.plans[step][1].output, x,
+                                       step, int(msg.stance_leg), self.predict_settings)
         except (np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
             self.fault(msg, f"step {step}: no torque can be computed: {exc}")
             return

@@ -52,7 +52,7 @@ class DelayPredictor:
         if compensated_ticks(ticks, "a compensated delay") == 0:
             raise InputError("a compensated delay of 0 ticks needs no predictor")
         self.model = model
-        self.ticks = int(ticks)
+        self.ticks = ticks
         self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first
         self._stance: int | None = None                # the convention they are in
         self._plant: TickPlant | None = None

@@ -30,6 +30,7 @@ from .animation import (
 from .mcaplog import Log, read_log
 from .model import BipedModel
 from .modes import Convergence, RunStatus, StepMode
+from .plants import PlantSpec
 from .serialize import plain
 from .walking import converged_at, first_below, step_changes
 
@@ -163,11 +164,14 @@ def free_running(plant: dict | None) -> bool:
 
 
 def own_orbit(plant: dict | None) -> bool:
-    """Whether a run's plant walks to an orbit of its own, not the library's reference (a
-    torque delay, a robot of its own beyond its friction; as ``PlantSpec.known_orbit``):
-    such a run converges by its step-to-step change, as the gait manager judges it."""
-    return bool(plant) and plant["engine"] == "rigid" and (
-        bool(plant["torque_delay_ticks"]) or any(n != "mu" for n in plant["differs"]))
+    """Whether a run's rigid plant walks to an orbit of its own, not the library's reference
+    (``PlantSpec.known_orbit``: a torque delay, a robot of its own beyond its friction): such
+    a run converges by its step-to-step change, as the gait manager judges it. (Another
+    engine's reference is its own orbit.)"""
+    if not plant or plant["engine"] != "rigid":
+        return False
+    values = tuple((n, plant["parameters"][n]["plant"]) for n in plant["differs"])
+    return not PlantSpec(values=values, delay_ticks=plant["torque_delay_ticks"]).known_orbit
 
 
 def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
