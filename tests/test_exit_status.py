@@ -48,7 +48,7 @@ def test_biped_goal_not_reached_is_1_with_a_failed_line():
 def test_biped_a_walk_that_breaks_a_constraint_is_a_result_with_status_0():
     """The naive switch gait 2 -> gait 1 slips in step 4: the walk and its verdict are what
     the command computes (exit 0, the verdict on stdout and in --json); `biped-ros launch`
-    ends such a run with 1 (``test_biped_ros_a_run_that_falls_is_1...``)."""
+    ends such a run with 1 (``test_biped_ros_a_run_that_breaks_a_constraint_is_1...``)."""
     proc = run(["biped", "transition", "simulate", "--from", "gait2", "--to", "gait1",
                 "--baseline", "naive"])
     assert proc.returncode == 0, proc.stderr
