@@ -203,17 +203,31 @@ def test_bench_takes_json_as_every_subcommand_does():
 
 @pytest.mark.ros
 def test_a_launch_leaves_no_domain_lock_behind(tmp_path):
+    """The launcher removes its domain's and its CPU's lock files. A file of the same name
+    may exist afterwards only as another run's claim (another test's launch, in the other
+    worker, may take the domain freed a moment ago): it then holds that run's pid, never
+    this launcher's (seen once in CI, domain 93)."""
     import re
 
     from biped_bringup.tools.domains import LOCK_DIR
-    proc = run(["biped-ros", "launch", "--out", str(tmp_path / "run"), "--scenario",
-                scenario(tmp_path, "gait: gait1\nsteps: 2\n")])
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", proc.stdout).group(1))
-    assert not (LOCK_DIR / f"domain-{domain}.lock").exists()
+    proc = subprocess.Popen(["biped-ros", "launch", "--out", str(tmp_path / "run"),
+                             "--scenario", scenario(tmp_path, "gait: gait1\nsteps: 2\n")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env_for(None), cwd=ROOT)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out + err
+
+    def not_ours(path):
+        try:
+            holder = path.read_text().strip()
+        except FileNotFoundError:
+            return True
+        return holder != str(proc.pid)
+    domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", out).group(1))
+    assert not_ours(LOCK_DIR / f"domain-{domain}.lock")
     if len(os.sched_getaffinity(0)) > 1:        # the loop's CPU was claimed, and released
-        cpu = int(re.search(r"the 1 kHz loop's simulator on CPU (\d+)", proc.stdout).group(1))
-        assert not (LOCK_DIR / f"cpu-{cpu}.lock").exists()
+        cpu = int(re.search(r"the 1 kHz loop's simulator on CPU (\d+)", out).group(1))
+        assert not_ours(LOCK_DIR / f"cpu-{cpu}.lock")
 
 
 @pytest.mark.parametrize("program", ["biped", "biped-ros"])
