@@ -89,8 +89,9 @@ def test_algorithm1_moves_only_when_both_conditions_hold(params, library):
         dx = res.steps[k].x_minus - x_star
         m = idx[k]
         # Replay Algorithm 1 independently from the recorded states; below the convergence
-        # tolerance (the dead band) the gain is kept.
-        while m < 4 and np.linalg.norm(dx) >= params.feedback.convergence_tol:
+        # tolerance (the dead band: the error, or the step-to-step change) the gain is kept.
+        tol = params.feedback.convergence_tol
+        while m < 4 and np.linalg.norm(dx) >= tol and np.linalg.norm(dx - dx_prev) >= tol:
             beta = -gains[names[m]] @ dx
             if np.linalg.norm(dx) < np.linalg.norm(dx_prev) and np.linalg.norm(beta) < 5e-2:
                 m += 1
@@ -111,6 +112,20 @@ def test_scheduler_holds_when_the_error_grows():
     assert s.beta(dx * 0.01)[1] == 4           # never beyond 4
     with pytest.raises(InputError, match="unknown gain policy 'K9'"):
         GainScheduler(K, "K9", 5e-2)
+
+
+def test_scheduler_keeps_its_gain_on_an_orbit_of_its_own():
+    """A walk settled on an orbit of its own (MuJoCo's contact under a torque delay):
+    ||dx|| stays put, and a rounding-level decrease is no reason to climb; a real decrease
+    with the same error is."""
+    K = {f"K{i}": np.eye(6, 16) * 0.01 for i in range(1, 5)}
+    dx = np.full(16, 0.1)
+    s = GainScheduler(K, "adaptive", 5e-2, dead_band=2e-6)
+    assert s.beta(dx)[1] == 1
+    assert s.beta(dx * (1 - 1e-12))[1] == 1        # settled 0.4 from x*: the gain is kept
+    s = GainScheduler(K, "adaptive", 5e-2, dead_band=2e-6)
+    s.beta(dx * 1.01)
+    assert s.beta(dx)[1] == 4                      # a real decrease to the same error: climb
 
 
 def test_sampled_loop_converges_to_its_own_fixed_point(params, library):

@@ -34,9 +34,13 @@ class GainScheduler:
     error norms. The index starts at n_1 = 1, never decreases and never exceeds the number
     of gains. ``epsilon`` is the parameter file's ``feedback.algorithm_epsilon``.
 
-    A dead band: once ||dx_k|| is below ``dead_band`` (the walk's convergence tolerance) the
-    gain is kept. There the comparison ||dx_k|| < ||dx_{k-1}|| compares rounding noise
-    (||dx|| ~ 1e-14 on an unperturbed walk) and would climb to K4 for no reason.
+    A dead band: once the walk has settled, ||dx_k|| or the step-to-step change
+    ||x_k - x_{k-1}|| = ||dx_k - dx_{k-1}|| below ``dead_band`` (the walk's convergence
+    tolerance), the gain is kept. There the comparison ||dx_k|| < ||dx_{k-1}|| compares
+    rounding noise and would climb for no reason: ||dx|| ~ 1e-14 on an unperturbed walk;
+    on a plant with an orbit of its own (MuJoCo's contact under a 1-tick torque delay settles
+    0.069 from gait 1's reference under K2) ||dx|| stays put, and one rounding-level decrease
+    after 38 steps moved the walk to K3, which that orbit does not stand.
     """
 
     def __init__(self, gains: dict[str, np.ndarray], policy: str, epsilon: float,
@@ -48,6 +52,7 @@ class GainScheduler:
         self.dead_band = float(dead_band)
         self.index = self.names.index(policy) + 1 if policy in self.names else 1
         self.last_error: float | None = None
+        self._last_dx: np.ndarray | None = None
 
     def gain(self, index: int) -> np.ndarray:
         return self.gains[self.names[index - 1]]
@@ -62,9 +67,10 @@ class GainScheduler:
         dx = np.asarray(dx, dtype=float).reshape(NX)
         err = float(np.linalg.norm(dx))
         if self.policy == NO_FEEDBACK:
-            self.last_error = err
+            self.last_error, self._last_dx = err, dx.copy()
             return np.zeros(NU), 0
-        if self.policy == ADAPTIVE and self.last_error is not None and err >= self.dead_band:
+        if self.policy == ADAPTIVE and self.last_error is not None and err >= self.dead_band \
+                and float(np.linalg.norm(dx - self._last_dx)) >= self.dead_band:
             m = self.index
             while m < len(self.names):
                 cand = -self.gain(m + 1) @ dx
@@ -72,5 +78,5 @@ class GainScheduler:
                     break
                 m += 1
             self.index = m
-        self.last_error = err
+        self.last_error, self._last_dx = err, dx.copy()
         return -self.gain(self.index) @ dx, self.index
