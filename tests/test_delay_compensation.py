@@ -47,8 +47,10 @@ def test_a_compensated_delay_walks_valid_where_the_plain_controller_breaks_a_lim
 
 
 def test_the_prediction_is_the_state_the_command_acts_on_on_the_design_model(params, library):
-    """Within a step, each command is the law at the state the plant is in d ticks later:
-    the predictor and the plant are one integrator, so the two agree to rounding."""
+    """Each command is the law at the state the plant is in d ticks later: within a step,
+    and across the impact, where the last d commands of a step act on the next step's first
+    d ticks (until 2026-12-24 all of them on x+ itself). The predictor and the plant are one
+    integrator, so the two agree to rounding."""
     d = 3
     g = library.gait("gait1")
     settings = StepSettings.from_params(params, g.step_duration, mode=SimMode.SAMPLED)
@@ -58,17 +60,26 @@ def test_the_prediction_is_the_state_the_command_acts_on_on_the_design_model(par
     law = sim.controller.torque
     sim.controller.torque = lambda out, x: (targets.append(np.array(x)), law(out, x))[1]
     x_plus = sim.start(g.x_star, settings).x_plus
-    rec, _ = sim.walk_step(x_plus, lambda x: event_output(x, g.x_star, np.zeros(NU)),
-                           settings)
-    assert rec.impacted
-    n = len(rec.x) - 1                           # the ticks of the step (the last: x-)
-    assert len(targets) == n
+    recs = []
+    for _ in range(2):
+        rec, _ = sim.walk_step(x_plus, lambda x: event_output(x, g.x_star, np.zeros(NU)),
+                               settings)
+        assert rec.impacted
+        recs.append(rec)
+        x_plus = rec.impact.x_plus
+    n = len(recs[0].x) - 1                       # the ticks of step 1 (the last: x-)
+    assert len(targets) == n + len(recs[1].x) - 1
     within = range(1, n - d)                     # the first tick fills the line
-    errors = [np.abs(targets[k] - rec.x[k + d]).max() for k in within]
+    errors = [np.abs(targets[k] - recs[0].x[k + d]).max() for k in within]
     assert max(errors) < 1e-12, max(errors)
-    # The last d commands act in the next step: the law at the predicted x+.
-    x_next = rec.impact.x_plus
-    assert all(np.abs(t - x_next).max() < 1e-9 for t in targets[n - d:])
+    # The last d commands of step 1 act on step 2's ticks 0 .. d-1 (x+ the first).
+    assert np.abs(recs[1].x[0] - recs[0].impact.x_plus).max() < 1e-12
+    across = [np.abs(targets[n - d + j] - recs[1].x[j]).max() for j in range(d)]
+    assert max(across) < 1e-9, across
+    # and step 2's own commands again within it
+    errors = [np.abs(targets[n + k] - recs[1].x[k + d]).max()
+              for k in range(len(recs[1].x) - 1 - d)]
+    assert max(errors) < 1e-12, max(errors)
 
 
 @pytest.mark.parametrize("args, line", [

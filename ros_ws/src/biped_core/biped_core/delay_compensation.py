@@ -11,13 +11,18 @@ state under the commands in flight:
 * if the step goes on over them, the command is the control law (eq. 11) at the predicted
   state x(k + d);
 * if the step's impact comes among them, the command acts in the next step: it is the law at
-  the predicted post-impact state x+ (eq. 3), for the output built from it (eq. 12) with
-  this step's plan (its beta; the supervisor plans the next step only at the measured
-  impact), in this step's joint convention, which the drives relabel at the impact.
+  the state the next step reaches from the predicted post-impact state x+ (eq. 3) under the
+  commands still in flight after the impact (relabeled, as the drives relabel them), for
+  the output built from x+ (eq. 12) with this step's plan (its beta; the supervisor plans
+  the next step only at the measured impact), in this step's joint convention.
 
-Exact on the design model itself (the predictor and the plant are one integrator); under
-model error or noise it predicts with the model's error. The ROS controller node uses it too
-(its parameter ``compensate_delay``).
+Exact on the design model itself (the predictor and the plant are one integrator), across
+the impact too; under model error or noise it predicts with the model's error. (Until
+2026-12-24 every command whose impact came among those in flight was the law at x+ itself,
+though all but the first act one or more ticks after it: the compensated walks of gait 1
+and of the transition to it then settled 5e-6 to 3e-4 from the reference, and the
+transition under 8 ticks broke the friction limit in step 8.) The ROS controller node uses
+it too (its parameter ``compensate_delay``).
 """
 from __future__ import annotations
 
@@ -90,7 +95,8 @@ class DelayPredictor:
         if self._sent:
             pred = self._predictor(settings)
             pred.begin(x, step, stance)
-            for u in self._sent:
+            sent = list(self._sent)
+            for i, u in enumerate(sent):
                 res = pred.tick(u)
                 if res.record is not None:
                     break
@@ -99,13 +105,30 @@ class DelayPredictor:
             if res is None:
                 target = pred.x
             elif res.impact is not None:
-                target = res.impact.x_plus
-                out, relabel = next_output(target), (1 - stance, stance)
+                x_plus = res.impact.x_plus
+                out, relabel = next_output(x_plus), (1 - stance, stance)
+                target = self._after_impact(pred, x_plus, step + 1, 1 - stance,
+                                            [relabel_torque(u, stance, 1 - stance)
+                                             for u in sent[i + 1:]])
         u = controller.torque(out, target)
         if relabel is not None:
             u = relabel_torque(u, *relabel)
         self._send(u)
         return u
+
+    @staticmethod
+    def _after_impact(pred: "TickPlant", x_plus: np.ndarray, step: int, stance: int,
+                      rest: list) -> np.ndarray:
+        """The state of the next step (``step``, ``stance``) after the commands ``rest``
+        (in its convention) from x+: the one the command being sent acts on. x+ itself if a
+        step shorter than the delay ends among them too."""
+        if not rest:
+            return x_plus
+        pred.begin(x_plus, step, stance)
+        for u in rest:
+            if pred.tick(u).record is not None:
+                return x_plus
+        return pred.x
 
     def _send(self, u: np.ndarray) -> None:
         if not self._sent:                  # a run's first command fills the drives' line
