@@ -194,6 +194,47 @@ def test_a_sweep_over_model_error_maps_every_policy(params, library, tmp_path):
             ME.parse_axes(bad)
 
 
+def test_a_walk_judged_by_its_change_ends_with_a_settled_run_of_settle_steps(params,
+                                                                              library):
+    """Under noise a walk has settled where its step-to-step change stays below the settle
+    tolerance to its end over feedback.settle_steps steps at least: a dip in the last steps
+    is no convergence, a pause on the way neither. A deterministic walk's change, once
+    below its tolerance, stays there: one step suffices."""
+    from biped_core.modes import Convergence
+    from biped_core.supervisor import GaitSupervisor
+    from biped_core.walking import converged_at
+    n = params.feedback.settle_steps
+    assert n == 5
+    for noisy, run in ((True, n), (False, 1)):
+        sup = GaitSupervisor.from_params(params, library, "gait1", "K1", noisy=noisy)
+        assert sup.settle_steps == run
+    tol = 1e-3
+    late_dip = [5e-3] * 10 + [5e-4] * (n - 1)
+    assert converged_at(late_dip, tol, Convergence.STEP, min_run=n) is None
+    assert converged_at(late_dip, tol, Convergence.STEP) == 11        # the old verdict
+    settled = [5e-3] * 10 + [5e-4] * n
+    assert converged_at(settled, tol, Convergence.STEP, min_run=n) == 11
+    paused = [5e-3] * 3 + [5e-4] * n + [5e-3] + [5e-4] * 2
+    assert converged_at(paused, tol, Convergence.STEP, min_run=n) is None
+    # judged by the distance to the reference (eq. 18), the first step within it
+    assert converged_at(late_dip, tol, Convergence.REFERENCE, min_run=n) == 11
+
+
+@pytest.mark.parametrize("value, word", [(0, "expected an integer >= 1, got 0"),
+                                         (2.5, "got 2.5"), (None, "missing field")])
+def test_a_bad_settle_steps_is_a_config_error_naming_it(value, word):
+    from biped_core.params import parse_params
+    from biped_core.paths import DEFAULT_PARAMS_FILE
+    doc = yaml.safe_load(DEFAULT_PARAMS_FILE.read_text())
+    if value is None:
+        del doc["feedback"]["settle_steps"]
+    else:
+        doc["feedback"]["settle_steps"] = value
+    with pytest.raises(ConfigError, match="feedback") as err:
+        parse_params(doc, "robot.yaml")
+    assert word in str(err.value) and "settle_steps" in str(err.value)
+
+
 def test_a_noisy_start_is_judged_by_its_whole_walk_not_by_one_quiet_step(params, library):
     """Under noise the step-to-step change wanders about the settle tolerance: the first
     seeded start at sigma 1e-5 rad dips below 1e-3 at step 4 and rises above it again.
@@ -213,7 +254,7 @@ def test_a_noisy_start_is_judged_by_its_whole_walk_not_by_one_quiet_step(params,
     quiet = next(k for k, c in enumerate(changes) if c < tol)
     assert quiet < ME.SWEEP_STEPS - 1 and max(changes[quiet + 1:]) > tol   # a dip, not a stay
     r = start_task((params, library, "gait1", "K1", ME.SWEEP_STEPS, x0, mode, cond))
-    assert r["steps"] == converged_at(changes, tol, sup.convergence)
+    assert r["steps"] == converged_at(changes, tol, sup.convergence, min_run=sup.settle_steps)
     assert r["converged"] == (r["steps"] is not None)
     assert r["final_step_change"] == pytest.approx(changes[-1])
 

@@ -83,7 +83,8 @@ def test_a_heavier_torso_is_the_plants_alone_and_the_log_says_so(tmp_path):
 def test_a_free_running_run_is_judged_settled_by_its_step_to_step_change():
     """The report judges a free-running run as its gait manager does: converged from the
     step on which the change of x^- from step to step stays below the tolerance to the end
-    (its orbit, that of the one-tick computation delay, is not the reference)."""
+    (its orbit, that of the one-tick computation delay, is not the reference), over the
+    last ``min_run`` steps at least (feedback.settle_steps for a free-running run)."""
     from biped_core.report import settled_at
     base = np.zeros(16)
 
@@ -95,10 +96,14 @@ def test_a_free_running_run_is_judged_settled_by_its_step_to_step_change():
         return out
     # steps 1..8; the transition at step 3; below 1e-3 from step 6 on
     walk = rows([0.1, 0.1, 0.2, 0.05, 2e-3, 5e-4, 1e-4, 1e-5])
-    assert settled_at(walk, 3, 1e-3) == 6
-    assert settled_at(walk, 7, 1e-3) == 7
-    assert settled_at(rows([0.1, 0.1, 0.2, 5e-4, 2e-3]), 3, 1e-3) is None   # not to the end
-    assert settled_at(walk[:1], 1, 1e-3) is None
+    assert settled_at(walk, 3, 1e-3, 1) == 6
+    assert settled_at(walk, 7, 1e-3, 1) == 7
+    assert settled_at(walk, 3, 1e-3, 3) == 6
+    assert settled_at(walk, 3, 1e-3, 5) is None         # 3 settled steps, 5 asked for
+    longer = rows([0.1, 0.1, 0.2, 0.05, 2e-3, 5e-4, 1e-4, 1e-5, 1e-5, 1e-5])
+    assert settled_at(longer, 3, 1e-3, 5) == 6
+    assert settled_at(rows([0.1, 0.1, 0.2, 5e-4, 2e-3]), 3, 1e-3, 1) is None   # not to the end
+    assert settled_at(walk[:1], 1, 1e-3, 1) is None
 
 
 @pytest.mark.wall_clock

@@ -52,7 +52,8 @@ def walk_summary(result: WalkResult, sup: GaitSupervisor, params, first: int = 5
     changes = result.changes()
     verdict = result.verdict(limits or C.PhysicalLimits.from_params(params))
     conv = converged_at(result.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence)
+                        sup.convergence_tol, sup.convergence,
+                        min_run=sup.settle_steps)
     steps = result.steps
     head = steps[:first]
     per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
@@ -193,7 +194,8 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     errs = [float(np.linalg.norm(s.x_minus - tgt_ref)) for s in after]
     summary = walk_summary(result, sup, params, limits=limits)
     settle = errs if sup.convergence == Convergence.REFERENCE else result.changes()[k0:]
-    conv = converged_at(settle, sup.convergence_tol, sup.convergence)
+    conv = converged_at(settle, sup.convergence_tol, sup.convergence,
+                        min_run=sup.settle_steps)
     switches = [i for i, pl in enumerate(plans_after)
                 if pl.gait != (plans_after[i - 1].gait if i else source)]
     win = after[:(switches[-1] if switches else 0) + 1 + window]

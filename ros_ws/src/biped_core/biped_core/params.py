@@ -58,6 +58,8 @@ class FeedbackParams:
     algorithm_epsilon: float
     convergence_tol: float
     settle_tol: float
+    settle_steps: int           # the shortest run of settled steps a walk judged by
+                                # settle_tol ends with (``walking.converged_at``)
 
 
 @dataclass(frozen=True)
@@ -149,6 +151,15 @@ def _positive(sec: dict, key: str, where: str, allow_zero: bool = False) -> floa
     return val
 
 
+def _count(sec: dict, key: str, where: str) -> int:
+    if key not in sec:
+        raise ConfigError(f"{where}: missing field '{key}'")
+    val = sec[key]
+    if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+        raise ConfigError(f"{where}.{key}: expected an integer >= 1, got {val!r}")
+    return val
+
+
 def parse_params(doc: Any, path: str = "<params>") -> Params:
     """Validate a parsed YAML document and build ``Params``; raise ConfigError if malformed."""
     if not isinstance(doc, dict):
@@ -172,7 +183,8 @@ def parse_params(doc: Any, path: str = "<params>") -> Params:
                                   _positive(row, "R", where)))
     feedback = FeedbackParams(tuple(weights), _positive(f, "algorithm_epsilon", f"{path}:feedback"),
                               _positive(f, "convergence_tol", f"{path}:feedback"),
-                              _positive(f, "settle_tol", f"{path}:feedback"))
+                              _positive(f, "settle_tol", f"{path}:feedback"),
+                              _count(f, "settle_steps", f"{path}:feedback"))
     t = _section(doc, "transition", path)
     lim = _section(doc, "limits", path)
     limits = Limits(**{k: _positive(lim, k, f"{path}:limits") for k in

@@ -174,7 +174,7 @@ def own_orbit(plant: dict | None) -> bool:
     return not PlantSpec(values=values, delay_ticks=plant["torque_delay_ticks"]).known_orbit
 
 
-def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
+def settled_at(rows: list[dict], first: int, tol: float, min_run: int) -> int | None:
     """The step from which the step-to-step change of x^- stays below ``tol`` to the end of
     the run, counted from the transition step ``first``: convergence in the sense the gait
     manager judges a free-running run by (its ticks are not deterministic, and its orbit,
@@ -183,7 +183,8 @@ def settled_at(rows: list[dict], first: int, tol: float) -> int | None:
     xs = [np.asarray(r["pre_impact_state"], dtype=float) for r in rows if r["step"] >= first - 1]
     if len(xs) < 2:
         return None
-    return converged_at(step_changes(xs[0], xs[1:]), tol, Convergence.STEP, start=first)
+    return converged_at(step_changes(xs[0], xs[1:]), tol, Convergence.STEP, start=first,
+                        min_run=min_run)
 
 
 def walk_of_run(log: Log, run: int | None, states, params) -> tuple[BipedModel, LoggedWalk]:
@@ -270,7 +271,8 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     settle = free_running(plant) or own_orbit(plant)
     tol = params.feedback.settle_tol if free_running(plant) else params.feedback.convergence_tol
     if first is not None and valid and settle:
-        conv = settled_at(rows, first, tol)
+        conv = settled_at(rows, first, tol,
+                          params.feedback.settle_steps if free_running(plant) else 1)
     elif first is not None and valid:
         after = [r for r in rows if r["step"] >= first and r["error_norm"] is not None]
         k = first_below([r["error_norm"] for r in after], tol, start=0)

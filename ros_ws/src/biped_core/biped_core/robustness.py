@@ -41,7 +41,8 @@ def start_task(task) -> dict:
     res = walk(sim, sup, x0, steps, settings, stop_when_converged=True,
                carry=orbit_carry(lib, cond, gait, settings))
     conv = converged_at(res.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence)
+                        sup.convergence_tol, sup.convergence,
+                        min_run=sup.settle_steps)
     first = res.verdict(sim.spec.limits(params)).first
     violation = first[1].message(first[0]) if first else None
     errs, changes = res.errors(sup.reference), res.changes()

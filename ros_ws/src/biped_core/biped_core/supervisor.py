@@ -79,8 +79,9 @@ class GaitSupervisor:
     def __init__(self, library: GaitLibrary, gait: str, policy: str, epsilon: float,
                  convergence_tol: float, references: dict[str, np.ndarray] | None = None,
                  hop_tolerance: float | None = None,
-                 convergence: Convergence = Convergence.REFERENCE):
+                 convergence: Convergence = Convergence.REFERENCE, settle_steps: int = 1):
         self.library = library
+        self.settle_steps = settle_steps    # judged by the change: its shortest settled run
         self.gait = library.gait(gait).name
         self.policy = policy
         self.epsilon = epsilon
@@ -108,11 +109,13 @@ class GaitSupervisor:
                     convergence: Convergence = Convergence.REFERENCE,
                     noisy: bool = False) -> "GaitSupervisor":
         """A supervisor with Algorithm 1's epsilon and the convergence tolerance of the
-        parameter file (``settle_tol`` for a walk whose states are measured with noise)."""
+        parameter file (``settle_tol`` for a walk whose states are measured with noise, over
+        a final run of ``settle_steps`` steps)."""
         fb = params.feedback
         tol = fb.settle_tol if noisy else fb.convergence_tol
         return cls(library, gait, policy, fb.algorithm_epsilon, tol, references,
-                   hop_tolerance, Convergence.STEP if noisy else convergence)
+                   hop_tolerance, Convergence.STEP if noisy else convergence,
+                   fb.settle_steps if noisy else 1)
 
     # ---- helpers ----------------------------------------------------------------------
     def reference(self, gait: str) -> np.ndarray:

@@ -83,7 +83,8 @@ def _walk_task(task) -> dict:
                for r in head), default=float("nan"))
     verdict = res.verdict(sim.spec.limits(params))
     conv = converged_at(res.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence)
+                        sup.convergence_tol, sup.convergence,
+                        min_run=sup.settle_steps)
     return {"steps_to_converge": conv if verdict.valid and res.fell is None else None,
             "effort": effort if len(head) == window else None,
             "excess_effort": effort - window * nom.effort if len(head) == window else None,

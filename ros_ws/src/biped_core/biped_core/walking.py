@@ -26,19 +26,23 @@ def first_below(values, tol: float, start: int = 1) -> int | None:
     return next((k for k, v in enumerate(values, start) if v < tol), None)
 
 
-def converged_at(values, tol: float, convergence: Convergence, start: int = 1) -> int | None:
+def converged_at(values, tol: float, convergence: Convergence, start: int = 1,
+                 min_run: int = 1) -> int | None:
     """The step a walk has converged at, judged by ``values`` after each step (counted from
     ``start``): on the design model, the first within ``tol`` of the reference (eq. 18);
     by the step-to-step change (an orbit of the plant's own), the first step from which the
-    change stays below ``tol`` to the end of the walk: a walk that pauses on its way (as it
-    leaves a start placed on an orbit that only the reset reaches) has not converged."""
+    change stays below ``tol`` to the end of the walk, over at least ``min_run`` steps
+    (``feedback.settle_steps`` under noise or deadline misses, else 1): a walk that pauses on
+    its way (as it leaves a start placed on an orbit that only the reset reaches) has not
+    converged, nor has one whose change under noise dips below the tolerance in its last few
+    steps."""
     values = list(values)
     if convergence == Convergence.REFERENCE:
         return first_below(values, tol, start)
     k = len(values)
     while k > 0 and values[k - 1] < tol:
         k -= 1
-    return k + start if k < len(values) else None
+    return k + start if len(values) - k >= max(1, min_run) else None
 
 
 def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:

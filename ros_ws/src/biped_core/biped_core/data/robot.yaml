@@ -34,6 +34,11 @@ feedback:
                               # noisy state counts as settled on an orbit: noise keeps it above
                               # convergence_tol, and 1e-3 is 0.5 % of the distance between gaits 1
                               # and 2 (0.19)
+  settle_steps: 5             # a walk judged by settle_tol has settled only where its change stays
+                              # below it over at least this many steps to the walk's end: under
+                              # noise the change wanders about 1e-3, and a dip below it in the last
+                              # one to three steps is no settling (a deterministic walk's change,
+                              # once below its tolerance, stays there: one step suffices)
 
 transition:
   delta: 1.0e-2               # the delta of eq. (26)
