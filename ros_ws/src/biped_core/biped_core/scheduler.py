@@ -51,8 +51,7 @@ class GainScheduler:
         self.epsilon = float(epsilon)
         self.dead_band = float(dead_band)
         self.index = self.names.index(policy) + 1 if policy in self.names else 1
-        self.last_error: float | None = None
-        self._last_dx: np.ndarray | None = None
+        self._last_dx: np.ndarray | None = None     # dx of the step before (None: none yet)
 
     def gain(self, index: int) -> np.ndarray:
         return self.gains[self.names[index - 1]]
@@ -66,17 +65,17 @@ class GainScheduler:
         """
         dx = np.asarray(dx, dtype=float).reshape(NX)
         err = float(np.linalg.norm(dx))
+        last, self._last_dx = self._last_dx, dx.copy()
         if self.policy == NO_FEEDBACK:
-            self.last_error, self._last_dx = err, dx.copy()
             return np.zeros(NU), 0
-        if self.policy == ADAPTIVE and self.last_error is not None and err >= self.dead_band \
-                and float(np.linalg.norm(dx - self._last_dx)) >= self.dead_band:
+        if self.policy == ADAPTIVE and last is not None and err >= self.dead_band \
+                and float(np.linalg.norm(dx - last)) >= self.dead_band:
+            last_error = float(np.linalg.norm(last))
             m = self.index
             while m < len(self.names):
                 cand = -self.gain(m + 1) @ dx
-                if not (err < self.last_error and float(np.linalg.norm(cand)) < self.epsilon):
+                if not (err < last_error and float(np.linalg.norm(cand)) < self.epsilon):
                     break
                 m += 1
             self.index = m
-        self.last_error, self._last_dx = err, dx.copy()
         return -self.gain(self.index) @ dx, self.index
