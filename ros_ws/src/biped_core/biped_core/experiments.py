@@ -19,7 +19,7 @@ from .modes import Convergence, SimMode, StepMode
 from .plants import Conditions
 from .settings import StepSettings
 from .supervisor import GaitSupervisor
-from .walking import WalkResult, converged_at, walk
+from .walking import WalkResult, judged_converged_at, walk
 
 # The largest velocity perturbation a walk starts from [rad/s]: far outside every basin of
 # attraction measured here (about 1 rad/s), and still small enough for the integration.
@@ -51,9 +51,7 @@ def walk_summary(result: WalkResult, sup: GaitSupervisor, params, first: int = 5
     errs = result.errors(sup.reference)
     changes = result.changes()
     verdict = result.verdict(limits or C.PhysicalLimits.from_params(params))
-    conv = converged_at(result.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence,
-                        min_run=sup.settle_steps)
+    conv = result.converged_at(sup)
     steps = result.steps
     head = steps[:first]
     per_joint = np.max([s.peak_torque_per_joint for s in head], axis=0) if head else np.zeros(NU)
@@ -194,8 +192,7 @@ def transition_experiment(params, lib: GaitLibrary, source: str, target: str,
     errs = [float(np.linalg.norm(s.x_minus - tgt_ref)) for s in after]
     summary = walk_summary(result, sup, params, limits=limits)
     settle = errs if sup.convergence == Convergence.REFERENCE else result.changes()[k0:]
-    conv = converged_at(settle, sup.convergence_tol, sup.convergence,
-                        min_run=sup.settle_steps)
+    conv = judged_converged_at(sup, settle)
     switches = [i for i, pl in enumerate(plans_after)
                 if pl.gait != (plans_after[i - 1].gait if i else source)]
     win = after[:(switches[-1] if switches else 0) + 1 + window]

@@ -61,6 +61,12 @@ class FeedbackParams:
     settle_steps: int           # the shortest run of settled steps a walk judged by
                                 # settle_tol ends with (``walking.converged_at``)
 
+    def settling(self, noisy: bool) -> tuple[float, int]:
+        """The tolerance a walk's convergence is judged by, and the shortest run of settled
+        steps it must end with: under noise or deadline misses the settle tolerance over
+        ``settle_steps``, else the convergence tolerance, where one step suffices."""
+        return (self.settle_tol, self.settle_steps) if noisy else (self.convergence_tol, 1)
+
 
 @dataclass(frozen=True)
 class Limits:

@@ -268,11 +268,11 @@ def build_report(log_path: str | Path, out: str | Path, params) -> dict:
     valid = not violations and not reported
     plant = run_messages(log, "/biped/plant", last_run(log))
     plant = plant_summary(plant[-1]) if plant else None
-    settle = free_running(plant) or own_orbit(plant)
-    tol = params.feedback.settle_tol if free_running(plant) else params.feedback.convergence_tol
+    stochastic = free_running(plant)
+    settle = stochastic or own_orbit(plant)
+    tol, settle_steps = params.feedback.settling(stochastic)
     if first is not None and valid and settle:
-        conv = settled_at(rows, first, tol,
-                          params.feedback.settle_steps if free_running(plant) else 1)
+        conv = settled_at(rows, first, tol, settle_steps)
     elif first is not None and valid:
         after = [r for r in rows if r["step"] >= first and r["error_norm"] is not None]
         k = first_below([r["error_norm"] for r in after], tol, start=0)

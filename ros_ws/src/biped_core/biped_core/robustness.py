@@ -14,7 +14,7 @@ from .library import GaitLibrary
 from .model import NX
 from .modes import SimMode
 from .parallel import pmap
-from .walking import converged_at, walk
+from .walking import walk
 
 ROBUSTNESS_SIZES = (0.05, 0.1, 0.2, 0.3, 0.5, 0.8)     # perturbation sizes [rad/s]
 WALK_TOL = 1e-9                                        # integration tolerance of the walks
@@ -40,9 +40,7 @@ def start_task(task) -> dict:
     sim, settings, sup = walk_setup(params, lib, gait, policy, mode, WALK_TOL, None, cond)
     res = walk(sim, sup, x0, steps, settings, stop_when_converged=True,
                carry=orbit_carry(lib, cond, gait, settings))
-    conv = converged_at(res.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence,
-                        min_run=sup.settle_steps)
+    conv = res.converged_at(sup)
     first = res.verdict(sim.spec.limits(params)).first
     violation = first[1].message(first[0]) if first else None
     errs, changes = res.errors(sup.reference), res.changes()

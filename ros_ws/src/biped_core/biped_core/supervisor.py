@@ -112,10 +112,9 @@ class GaitSupervisor:
         parameter file (``settle_tol`` for a walk whose states are measured with noise, over
         a final run of ``settle_steps`` steps)."""
         fb = params.feedback
-        tol = fb.settle_tol if noisy else fb.convergence_tol
+        tol, settle_steps = fb.settling(noisy)
         return cls(library, gait, policy, fb.algorithm_epsilon, tol, references,
-                   hop_tolerance, Convergence.STEP if noisy else convergence,
-                   fb.settle_steps if noisy else 1)
+                   hop_tolerance, Convergence.STEP if noisy else convergence, settle_steps)
 
     # ---- helpers ----------------------------------------------------------------------
     def reference(self, gait: str) -> np.ndarray:

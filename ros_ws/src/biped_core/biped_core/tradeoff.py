@@ -26,7 +26,7 @@ from .parallel import pmap
 from .poincare import jacobians
 from .scheduler import ADAPTIVE, NO_FEEDBACK
 from .settings import StepSettings
-from .walking import converged_at, walk
+from .walking import walk
 
 DEFAULT_SIZES = (0.005, 0.01, 0.02, 0.03, 0.05, 0.08)    # [rad/s] on each of dq3..dq8
 RECORD_DT = 1e-3            # record grid of the measured window [s]
@@ -82,9 +82,7 @@ def _walk_task(task) -> dict:
     dev = max((float(np.max(np.abs(r.u - nom.torque_at(r.x[:, :NQ] @ PHASE_ROW))))
                for r in head), default=float("nan"))
     verdict = res.verdict(sim.spec.limits(params))
-    conv = converged_at(res.settle_values(sup.convergence, sup.reference),
-                        sup.convergence_tol, sup.convergence,
-                        min_run=sup.settle_steps)
+    conv = res.converged_at(sup)
     return {"steps_to_converge": conv if verdict.valid and res.fell is None else None,
             "effort": effort if len(head) == window else None,
             "excess_effort": effort - window * nom.effort if len(head) == window else None,

@@ -45,6 +45,13 @@ def converged_at(values, tol: float, convergence: Convergence, start: int = 1,
     return k + start if len(values) - k >= max(1, min_run) else None
 
 
+def judged_converged_at(supervisor: GaitSupervisor, values, start: int = 1) -> int | None:
+    """``converged_at`` in the supervisor's sense: its tolerance, its convergence (to the
+    reference or by the change) and its shortest settled run."""
+    return converged_at(values, supervisor.convergence_tol, supervisor.convergence, start,
+                        supervisor.settle_steps)
+
+
 def step_changes(x0: np.ndarray, x_minus: list[np.ndarray]) -> list[float]:
     """||x_k - x_{k-1}|| after each step k (x_0 the initial state)."""
     prev, out = x0, []
@@ -91,6 +98,11 @@ class WalkResult:
         if convergence == Convergence.REFERENCE:
             return self.errors(reference_of)
         return self.changes()
+
+    def converged_at(self, supervisor: GaitSupervisor) -> int | None:
+        """The step the walk has converged at, as its supervisor judges it."""
+        return judged_converged_at(supervisor, self.settle_values(supervisor.convergence,
+                                                                  supervisor.reference))
 
 
 def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
