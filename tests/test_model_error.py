@@ -220,6 +220,47 @@ def test_a_walk_judged_by_its_change_ends_with_a_settled_run_of_settle_steps(par
     assert converged_at(late_dip, tol, Convergence.REFERENCE, min_run=n) == 11
 
 
+def test_under_noise_one_quiet_step_is_no_convergence_of_the_gait_manager(params, library):
+    """The gait manager's own verdict (GaitStatus.converged, and the end of a transition's
+    CONVERGING phase) follows the rule of the walk's verdict: under noise, the step-to-step
+    change below the settle tolerance over the last feedback.settle_steps steps. A hop waits
+    for one step within the hop tolerance (a quiet step), as documented. On the design
+    model one step within the tolerance suffices for both, as before."""
+    from biped_core.modes import Phase, StepMode
+    from biped_core.supervisor import GaitSupervisor
+    n, tol = params.feedback.settle_steps, params.feedback.settle_tol
+    sup = GaitSupervisor.from_params(params, library, "gait2", "K1", noisy=True)
+    x = sup.reference("gait2").copy()
+    d = np.zeros_like(x)
+    d[-1] = 1.0
+
+    def walk(changes):                 # x^- of successive steps with these changes
+        nonlocal x
+        out = []
+        for c in changes:
+            x = x + c * d
+            out.append((sup.plan_step(x), sup.converged))
+        return out
+
+    walk([0.0])                                           # the first step: no change yet
+    steps = walk([5 * tol, tol / 2, 5 * tol] + [tol / 2] * (n - 1))
+    assert not any(conv for _, conv in steps)             # quiet steps, but no settled run
+    assert sup.request_transition("gait1").accepted
+    (plan, conv), = walk([tol / 2])                       # the n-th quiet step in a row
+    assert plan.mode == StepMode.TRANSITION and conv and sup.phase == Phase.CONVERGING
+    (plan, conv), = walk([5 * tol])                       # the transition's jump
+    steps = walk([tol / 2] * (n - 1))
+    assert not any(conv for _, conv in steps) and sup.phase == Phase.CONVERGING
+    (plan, conv), = walk([tol / 2])
+    assert conv and sup.phase == Phase.WALKING
+    # deterministic: the first step within the tolerance converges and starts the hop
+    sup = GaitSupervisor.from_params(params, library, "gait2", "K1")
+    ref = sup.reference("gait2")
+    assert sup.request_transition("gait1").accepted
+    plan = sup.plan_step(ref + 0.5 * sup.convergence_tol * d)
+    assert sup.converged and plan.mode == StepMode.TRANSITION
+
+
 @pytest.mark.parametrize("value, word", [(0, "expected an integer >= 1, got 0"),
                                          (2.5, "got 2.5"), (None, "missing field")])
 def test_a_bad_settle_steps_is_a_config_error_naming_it(value, word):

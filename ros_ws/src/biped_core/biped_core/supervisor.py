@@ -13,8 +13,11 @@ into a ``StepPlan``:
 
 Transition sequencing: a request is accepted only while no other is under way; it is
 planned as a path of one-step transitions through the library (fewest hops). Each hop
-waits until the walk has converged to the current gait (||dx|| below ``hop_tolerance``),
-then walks one transition step. Baselines replace the transition step by a ``direct``
+waits for a step at which the walk is within ``hop_tolerance`` of the current gait (||dx||,
+or the step-to-step change where that is the measure), then walks one transition step.
+Under noise that is one quiet step, not the settled run that ``converged`` asks for: a run
+delayed the hop without a better transition, and under 5 % deadline misses it never came
+(the README's free-running section). Baselines replace the transition step by a ``direct``
 switch (event-based output toward the new gait from the actual state) or a ``naive``
 switch (the new gait's fixed h_d).
 """
@@ -82,6 +85,7 @@ class GaitSupervisor:
                  convergence: Convergence = Convergence.REFERENCE, settle_steps: int = 1):
         self.library = library
         self.settle_steps = settle_steps    # judged by the change: its shortest settled run
+        self._settles = deque(maxlen=max(1, settle_steps))    # the last steps' measures
         self.gait = library.gait(gait).name
         self.policy = policy
         self.epsilon = epsilon
@@ -216,9 +220,10 @@ class GaitSupervisor:
         if self._x_last is not None:
             self.last_change = float(np.linalg.norm(x_prev - self._x_last))
         self._x_last = x_prev
-        settle = err if self.convergence == Convergence.REFERENCE else self.last_change
-        self.converged = settle < self.convergence_tol
-        if self.hops and settle < self.hop_tolerance:
+        self._settles.append(err if self.convergence == Convergence.REFERENCE
+                             else self.last_change)
+        self.converged = self.settled(self.convergence_tol)
+        if self.hops and self._settles[-1] < self.hop_tolerance:
             plan = self._hop_plan(k, x_prev)
         else:
             if self.phase == Phase.CONVERGING and not self.hops and self.converged:
@@ -229,6 +234,14 @@ class GaitSupervisor:
         self.next_step = k + 1
         self.last_mode = plan.mode
         return plan
+
+    def settled(self, tol: float) -> bool:
+        """Whether the walk has converged to within ``tol`` at the last step planned from:
+        its measure (the error to the reference, or the step-to-step change) below ``tol``
+        over the last ``settle_steps`` steps, the rule of ``walking.converged_at`` (one step
+        on the design model; under noise a single quiet step does not count)."""
+        s = self._settles
+        return len(s) == s.maxlen and max(s) < tol
 
     def _hop_plan(self, k: int, x_prev: np.ndarray) -> StepPlan:
         """One transition step (or baseline switch) from the current gait to the next hop."""
