@@ -52,6 +52,12 @@ def _plant(p: argparse.ArgumentParser) -> None:
                    help="the controller predicts the state each command acts on, N ticks "
                         "ahead on its design model, across the impact (delay compensation, "
                         "sampled mode; 0: none)")
+    g.add_argument("--observer", nargs=2, type=float, metavar=("GAIN_ANGLE", "GAIN_RATE"),
+                   help="the controller and the supervisor use a per-tick state observer's "
+                        "estimate (a prediction on the design model, corrected by these "
+                        "fractions of the measurement's departure from it, each in (0, 1]) "
+                        "instead of the noisy measurement (engines rigid and mujoco-pinned, "
+                        "sampled mode)")
     g.add_argument("--free-running", type=float, metavar="P",
                    help="the free-running ROS loop's drives: each step's first command acts "
                         "at once, then each tick's torque is the previous tick's command, or "

@@ -28,6 +28,7 @@ import numpy as np
 from .control import Controller, Output
 from .delay_compensation import DelayPredictor
 from .errors import InputError
+from .estimation import TickObserver
 from .events import EventCache, advance
 from .integrator import ClosedLoopDOP853
 from .model import NQ, NX, BipedModel, ImpactResult, as_state
@@ -58,6 +59,8 @@ class Simulator:
         self._plant: TickPlant | None = None
         self._last_cost = float("nan")
         self.predictor: DelayPredictor | None = None   # delay compensation (sampled mode)
+        self.observer: TickObserver | None = None      # a state observer (sampled mode)
+        self._x_minus_estimate: np.ndarray | None = None
 
     @classmethod
     def from_params(cls, params, plant: PlantSpec | None = None,
@@ -204,6 +207,9 @@ class Simulator:
                 plant.start_carry = carry
             if self.predictor is not None:
                 self.predictor.restart()
+            if self.observer is not None:
+                self.observer.restart()
+            self._x_minus_estimate = None
             return plant.reset(x_minus0)
         self.require_continuous()
         return self.model.impact(as_state(x_minus0, "initial state"))
@@ -219,21 +225,38 @@ class Simulator:
             out = output_of(x_plus)
             return self.simulate_step(x_plus, out, settings), out
         plant = self.plant(settings)
-        out = output_of(self.sensor.measure(plant.x))
-        return self._ticks(plant, out, output_of if rebuild else None, output_of), out
+        x = self.sensor.measure(plant.x)
+        if self.observer is not None:
+            x = self.observer.step_start(x)
+        out = output_of(x)
+        return self._ticks(plant, out, output_of if rebuild else None, output_of,
+                           x if self.observer is not None else None), out
+
+    def measure_pre_impact(self, x_minus: np.ndarray) -> np.ndarray:
+        """What the supervisor plans the next step from: the measured ``x_minus`` of the
+        step just walked, or the observer's estimate of it."""
+        estimate, self._x_minus_estimate = self._x_minus_estimate, None
+        return self.sensor.measure(x_minus) if estimate is None else estimate
 
     def _ticks(self, plant: TickPlant, output: Output, output_of=None,
-               next_output=None) -> StepRecord:
+               next_output=None, first: np.ndarray | None = None) -> StepRecord:
         """The step on the plant: the torque of the measured state, held one tick; the
         output built again (``output_of``) at the tick the plant's impact has resolved
         at, if that is not the step's first (``TickPlant.impact_settled``). With a
         ``predictor``, the torque of the state it will act on (``next_output`` builds the
-        output of the next step from its first state; None: this step's output)."""
+        output of the next step from its first state; None: this step's output). With an
+        ``observer``, its estimates instead of the measurements (``first``: the step's
+        first), and of the x^- that ends the step (``measure_pre_impact``)."""
+        obs, x, u = self.observer, first, None
         while True:
+            if obs is not None and x is None:
+                x = obs.tick(self.sensor.measure(plant.x), u, plant.step, plant.stance,
+                             plant.settings)
             if output_of is not None and plant.step_time > 0.0 and plant.impact_settled():
-                output = output_of(self.sensor.measure(plant.x))
+                output = output_of(self.sensor.measure(plant.x) if obs is None else x)
             try:
-                x = self.sensor.measure(plant.x)
+                if obs is None:
+                    x = self.sensor.measure(plant.x)
                 u = self.controller.torque(output, x) if self.predictor is None else \
                     self.predictor.command(self.controller, output,
                                            next_output or (lambda _x, o=output: o), x,
@@ -243,9 +266,14 @@ class Simulator:
             if not np.all(np.isfinite(u)):
                 return plant.abort("integration failed: the control law gave a non-finite "
                                    "torque")
+            t0, settings = plant.time, plant.settings
             res = plant.tick(u)
             if res.record is not None:
+                if obs is not None and res.impact is not None:
+                    self._x_minus_estimate = obs.pre_impact(
+                        self.sensor.measure(res.record.x_minus), u, plant.time - t0, settings)
                 return res.record
+            x = None
 
 
 def _design_plant(model: BipedModel, settings: StepSettings) -> TickPlant:

@@ -80,7 +80,8 @@ def parse_axes(items: list[str]) -> list[tuple[str, list[float]]]:
 
 
 def point_conditions(params, base: Conditions, point: dict[str, float]) -> Conditions:
-    """``base`` with the deviations of one sweep point."""
+    """``base`` with the deviations of one sweep point (what else ``base`` holds, its gains,
+    its delay compensation and its observer, kept)."""
     spec, noise = base.plant, base.noise
     values = dict(spec.values)
     for name, v in point.items():
@@ -94,12 +95,13 @@ def point_conditions(params, base: Conditions, point: dict[str, float]) -> Condi
     kept = tuple((k, float(values[k])) for k in PLANT_KEYS if k in values
                  and float(values[k]) != plant_value(params, k))
     spec = replace(spec, values=kept)
-    return Conditions(spec, noise, base.gains, step_to_step=True)
+    return replace(base, plant=spec, noise=noise, step_to_step=True)
 
 
 def walk_mode(cond: Conditions, mode: SimMode | None) -> SimMode:
     """The mode a condition needs: sampled for what acts at the control rate."""
-    sampled = walks_sampled(cond.plant, cond.noise.active) or bool(cond.compensate_delay)
+    sampled = walks_sampled(cond.plant, cond.noise.active) or bool(cond.compensate_delay) or \
+        cond.observer is not None
     return SimMode(mode) if mode is not None else (SimMode.SAMPLED if sampled
                                                    else SimMode.CONTINUOUS)
 

@@ -27,6 +27,7 @@ from . import constraints as C
 from .actuators import MAX_DELAY_TICKS, Actuators
 from .delay_compensation import compensated_ticks
 from .errors import InputError
+from .estimation import observer_gains
 from .model import NQ, NU, NX, BipedModel, as_state
 from .modes import Engine, choice
 from .params import PLANT_KEYS, Params, load_overlay, plant_value, with_plant_values
@@ -183,6 +184,8 @@ class Conditions:
     gains: str = "own"
     compensate_delay: int = 0       # the ticks of delay the controller predicts over
                                     # (``delay_compensation``; 0: none)
+    observer: tuple[float, float] | None = None   # the gains of a state observer on the
+                                    # sensor path (``estimation``; None: the measurements)
     step_to_step: bool = False      # judge convergence by the step-to-step change even where
                                     # the orbit is known (a sweep judges all points alike)
 
@@ -190,12 +193,18 @@ class Conditions:
         if self.gains not in GAINS:
             raise InputError(f"unknown gains {self.gains!r}; expected one of {', '.join(GAINS)}")
         compensated_ticks(self.compensate_delay, "--compensate-delay")
+        if self.observer is not None:
+            object.__setattr__(self, "observer", observer_gains(self.observer))
+            if self.plant.engine == Engine.MUJOCO:
+                raise InputError("--observer predicts each step's start by the design "
+                                 "model's rigid impact, and MuJoCo's contact starts a step "
+                                 "at its touchdown: the engines rigid and mujoco-pinned only")
 
     @property
     def nominal(self) -> bool:
         """The design model itself, measured exactly, under the plain controller."""
         return self.plant.is_design_model and not self.noise.active and \
-            not self.compensate_delay
+            not self.compensate_delay and self.observer is None
 
     @property
     def stochastic(self) -> bool:
@@ -212,19 +221,21 @@ class Conditions:
         return {**self.plant.describe(params),
                 "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
                           "seed": self.noise.seed},
-                "gains": self.gains, "compensate_delay": self.compensate_delay}
+                "gains": self.gains, "compensate_delay": self.compensate_delay,
+                "observer": list(self.observer) if self.observer else None}
 
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
                delay_ticks: int = 0, saturate: bool = False, noise=(0.0, 0.0),
                noise_seed: int = 0, gains: str = "own",
-               free_running: float | None = None, compensate_delay: int = 0) -> Conditions:
+               free_running: float | None = None, compensate_delay: int = 0,
+               observer=None) -> Conditions:
     """``Conditions`` from the options of a command (``--engine``, ``--plant-params``,
     ``--model-error NAME=REL ...``, ``--delay-ticks``, ``--saturate``, ``--noise ANGLE RATE``,
     ``--noise-seed`` (which also seeds the misses), ``--gains``, ``--free-running``,
-    ``--compensate-delay``)."""
+    ``--compensate-delay``, ``--observer``)."""
     from .params import parse_model_error
     spec = PlantSpec.from_options(params, engine, plant_params, parse_model_error(model_error),
                                   delay_ticks, saturate, free_running, noise_seed)
     return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains,
-                      int(compensate_delay))
+                      int(compensate_delay), None if observer is None else tuple(observer))

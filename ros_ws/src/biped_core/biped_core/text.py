@@ -89,6 +89,9 @@ def plant_line(plant: dict, gains_of: str | None = None) -> str:
         parts.append(f"gains of {gains_of}")
     if plant.get("compensate_delay"):
         parts.append(f"the controller compensates {plant['compensate_delay']} ticks of delay")
+    if plant.get("observer"):
+        parts.append("a state observer of gains {:g} (angles), {:g} (rates)"
+                     .format(*plant["observer"]))
     return "plant: " + ", ".join(parts)
 
 

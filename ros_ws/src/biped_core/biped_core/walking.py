@@ -132,7 +132,7 @@ def walk(sim: Simulator, supervisor: GaitSupervisor, x0_minus, steps: int,
     requests = dict(requests or {})
     for k in range(0, steps + 1):
         if k > 0:
-            plan = supervisor.plan_step(sim.sensor.measure(x))
+            plan = supervisor.plan_step(sim.measure_pre_impact(x))
             st = first[1] if first is not None and k <= first[0] else settings
             rec, _ = sim.walk_step(x_plus, plan.output, st)
             records.append(rec)

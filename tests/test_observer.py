@@ -1,0 +1,81 @@
+"""The per-tick state observer on the sensor path (``estimation``, ``--observer``)."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from biped_core import model_error as ME
+from biped_core.errors import InputError
+from biped_core.experiments import walk_setup
+from biped_core.model import NX
+from biped_core.modes import SimMode
+from biped_core.plants import Conditions, PlantSpec, conditions
+from biped_core.robustness import WALK_TOL, directions, start_task
+from biped_core.walking import walk
+
+
+def _start(library, params, k: int = 0) -> np.ndarray:
+    x0 = library.references(SimMode.SAMPLED, params.control.control_rate)["gait1"].copy()
+    size, d = directions(1, ME.SWEEP_SIZES, ME.SWEEP_SAMPLES, 6)[k]
+    x0[NX - 6:] += size * d
+    return x0
+
+
+def test_on_the_design_model_without_noise_the_estimate_is_the_state(params, library):
+    """Measured exactly, each tick's prediction is the plant's own tick: the estimates are
+    the states, and the walk is the walk without an observer but for the x^- predicted to
+    the impact time by another integrator (within its tolerance)."""
+    x0 = _start(library, params)
+    walks = []
+    for observer in (None, (0.01, 1.0)):
+        cond = Conditions(observer=observer)
+        sim, settings, sup = walk_setup(params, library, "gait1", "K1", SimMode.SAMPLED,
+                                        WALK_TOL, None, cond)
+        assert (sim.observer is None) == (observer is None)
+        estimates = []
+        measure = sim.measure_pre_impact
+        sim.measure_pre_impact = lambda x, m=measure: estimates.append((x, m(x))) or \
+            estimates[-1][1]
+        walks.append((walk(sim, sup, x0, 4, settings), estimates))
+    (plain, _), (observed, estimates) = walks
+    for true, est in estimates:
+        assert np.max(np.abs(est - true)) < 1e-8
+    assert any(np.any(est != true) for true, est in estimates[1:])   # the observer's own
+    for a, b in zip(plain.steps, observed.steps):
+        assert np.max(np.abs(a.x_minus - b.x_minus)) < 1e-6
+
+
+def test_the_observer_settles_a_noisy_walk_that_the_raw_measurement_does_not(params,
+                                                                            library):
+    """Gait 1 under K1 with sigma 1e-5 rad on the measured angles (the first seeded start
+    of the model-error study): the raw measurement leaves its step-to-step change above
+    the settle tolerance; the observer's estimate settles it, every step valid."""
+    x0 = _start(library, params)
+    noisy = ME.point_conditions(params, Conditions(), {"noise_angle": 1e-5})
+    mode = ME.walk_mode(noisy, None)
+    results = [start_task((params, library, "gait1", "K1", ME.SWEEP_STEPS, x0, mode,
+                           replace(noisy, observer=observer)))
+               for observer in (None, (0.01, 1.0))]
+    raw, observed = results
+    assert not raw["converged"] and raw["fell"] is None and raw["violation"] is None
+    assert observed["converged"], observed
+    assert observed["final_step_change"] < params.feedback.settle_tol < raw["final_step_change"]
+
+
+@pytest.mark.parametrize("gains", [(0.0, 1.0), (0.5, 1.5), (float("nan"), 1.0), (0.5,),
+                                   ("a", 1.0)])
+def test_bad_observer_gains_are_rejected_naming_the_option(params, gains):
+    with pytest.raises(InputError, match="--observer: two gains in"):
+        conditions(params, observer=gains)
+
+
+def test_the_observer_needs_the_rigid_impact_and_a_sweep_keeps_it(params):
+    with pytest.raises(InputError, match="rigid and mujoco-pinned only"):
+        Conditions(PlantSpec("mujoco"), observer=(0.1, 1.0))
+    base = conditions(params, observer=(0.01, 1.0), compensate_delay=2)
+    point = ME.point_conditions(params, base, {"noise_angle": 1e-5})
+    assert point.observer == (0.01, 1.0) and point.compensate_delay == 2
+    assert point.noise.angle == 1e-5 and ME.walk_mode(point, None) == SimMode.SAMPLED
+    assert not conditions(params, observer=(0.01, 1.0)).nominal
