@@ -64,6 +64,24 @@ def test_the_observer_settles_a_noisy_walk_that_the_raw_measurement_does_not(par
     assert observed["final_step_change"] < params.feedback.settle_tol < raw["final_step_change"]
 
 
+def test_one_step_on_its_own_starts_a_fresh_estimate(params, library):
+    """``simulate_step`` (one step from a given x+) with an observer: its first estimate is
+    that step's measurement, whatever an earlier walk left; on the exact design model the
+    step is the step without an observer."""
+    from biped_core.control import event_output
+    g = library.gait("gait1")
+    steps = []
+    for observer in (None, (0.01, 1.0)):
+        sim, settings, _ = walk_setup(params, library, "gait1", "K1", SimMode.SAMPLED,
+                                      WALK_TOL, None, Conditions(observer=observer))
+        for _ in range(2):                 # the second after the first left its estimate
+            out = event_output(g.x_plus, g.x_star, np.zeros(6))
+            steps.append(sim.simulate_step(g.x_plus, out, settings))
+    a, a2, b, b2 = steps
+    assert np.array_equal(a.x_minus, a2.x_minus) and np.array_equal(b.x_minus, b2.x_minus)
+    assert np.max(np.abs(a.x_minus - b.x_minus)) < 1e-9
+
+
 @pytest.mark.parametrize("gains", [(0.0, 1.0), (0.5, 1.5), (float("nan"), 1.0), (0.5,),
                                    ("a", 1.0)])
 def test_bad_observer_gains_are_rejected_naming_the_option(params, gains):

@@ -111,7 +111,11 @@ class Simulator:
         if settings.mode == SimMode.SAMPLED:
             plant = self.plant(settings)
             plant.begin(x_plus)
-            return self._ticks(plant, output)
+            first = None
+            if self.observer is not None:       # one step on its own: a fresh estimate
+                self.observer.restart()
+                first = self.observer.step_start(self.sensor.measure(plant.x))
+            return self._ticks(plant, output, first=first)
         self.require_continuous()
         evals0 = self.rhs_evals
         ts: list[float] = [0.0]
