@@ -61,6 +61,7 @@ class DelayPredictor:
         self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first
         self._stance: int | None = None                # the convention they are in
         self._plant: TickPlant | None = None
+        self._settings: StepSettings | None = None     # what it is configured for
 
     def restart(self) -> None:
         """A new run: nothing in flight (its first command fills the drives' line)."""
@@ -79,7 +80,9 @@ class DelayPredictor:
         if self._plant is None:
             from .rigid import Plant
             self._plant = Plant(self.model, settings, None)
-        self._plant.configure(settings)
+        elif settings is not self._settings:     # once per settings, not at every command
+            self._plant.configure(settings)
+        self._settings = settings
         return self._plant
 
     def command(self, controller: Controller, output: Output,

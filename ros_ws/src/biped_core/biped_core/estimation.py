@@ -26,11 +26,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from .errors import InputError
-from .model import NQ, BipedModel, actuation
+from .model import NQ, BipedModel
 from .rigid import Plant
 from .settings import StepSettings
 
@@ -54,7 +53,8 @@ class TickObserver:
         self.model = model
         self.alpha = np.concatenate((np.full(NQ, gains[0]), np.full(NQ, gains[1])))
         self._x: np.ndarray | None = None        # the estimate, or the next step's x+ predicted
-        self._plant = None
+        self._plant: Plant | None = None          # the design model's loop, one tick at a time
+        self._settings: StepSettings | None = None   # ... configured for these
 
     def restart(self) -> None:
         """A new walk: no estimate yet (its first measurement is its first estimate)."""
@@ -75,7 +75,9 @@ class TickObserver:
         step within that tick (the plant did not), the measurement itself."""
         if self._plant is None:
             self._plant = Plant(self.model, settings, None)
-        self._plant.configure(settings)
+        elif settings is not self._settings:
+            self._plant.configure(settings)
+        self._settings = settings
         self._plant.begin(self._x, step, stance)
         if self._plant.tick(u).record is not None:
             self._x = np.array(y, dtype=float)
@@ -89,11 +91,10 @@ class TickObserver:
         under ``u``; the next step's first estimate is predicted by the impact map of it."""
         predicted = self._x
         if duration > 0.0:
-            tau = actuation(np.asarray(u, dtype=float))
-            ss, data = self.model.ss, self.model.ss_data
+            u = np.asarray(u, dtype=float)
 
-            def rhs(_t, x):
-                return np.concatenate((x[NQ:], pin.aba(ss, data, x[:NQ], x[NQ:], tau)))
+            def rhs(_t, x):                       # eq. (2) under the held torque
+                return np.concatenate((x[NQ:], self.model.forward_dynamics(x[:NQ], x[NQ:], u)))
             predicted = solve_ivp(rhs, (0.0, duration), self._x, method="RK45",
                                   rtol=settings.rtol, atol=settings.atol).y[:, -1]
         x_minus = self._correct(predicted, y)

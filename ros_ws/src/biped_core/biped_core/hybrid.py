@@ -270,12 +270,13 @@ class Simulator:
             if not np.all(np.isfinite(u)):
                 return plant.abort("integration failed: the control law gave a non-finite "
                                    "torque")
-            t0, settings = plant.time, plant.settings
+            t0 = plant.time
             res = plant.tick(u)
             if res.record is not None:
                 if obs is not None and res.impact is not None:
                     self._x_minus_estimate = obs.pre_impact(
-                        self.sensor.measure(res.record.x_minus), u, plant.time - t0, settings)
+                        self.sensor.measure(res.record.x_minus), u, plant.time - t0,
+                        plant.settings)
                 return res.record
             x = None
 
