@@ -522,6 +522,36 @@ def test_a_stop_that_an_import_wraps_in_another_error_is_a_stop(tmp_path, module
     assert proc.stdout == "" and proc.stderr.strip() == line
 
 
+FAKE_DROPPING = """
+import os, signal, time
+try:
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(1)
+except BaseException:
+    pass                                    # an import that drops what it meets...
+time.sleep(8)                               # ...and takes its time over the rest
+def main():
+    print("ran")
+"""
+
+
+@pytest.mark.parametrize("status,line", [(0, ""), (130, "fake: interrupted")])
+def test_a_stop_that_an_import_drops_still_ends_it_at_once(tmp_path, status, line):
+    """A stop during the import that the import drops (a SIGTERM while numpy.f2py was
+    compiled from source once did not end it) is raised again until the program ends: it
+    ended as stopped only once the import was over, 4-7 s later."""
+    (tmp_path / "fake_drop.py").write_text(FAKE_DROPPING)
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; "
+            f"run('fake_drop:main', {status}, {line or None!r})")
+    t0 = time.monotonic()
+    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == status, proc.stderr
+    assert proc.stdout == "" and proc.stderr.strip() == line
+    assert took < 6, took                   # not after the import's 8 s
+
+
 SWALLOWED = """
 import os, signal, time
 class Finalized:
@@ -531,7 +561,8 @@ class Finalized:
 def work():
     Finalized()
     print("done", flush=True)
-    time.sleep(2)
+    for _ in range(200):                    # 20 s of bytecode and sleeps
+        time.sleep(0.1)
     print("still going", flush=True)
 def main():
     from biped_core.commands import exit_status
@@ -541,17 +572,22 @@ def main():
 
 def test_a_stop_that_a_library_swallows_still_ends_the_command_as_stopped(tmp_path):
     """A command's stop raises KeyboardInterrupt wherever its main thread is. Python drops
-    one raised in a finalizer (and prints "Exception ignored in ..."), and so does library
-    code that catches every exception: the command went on to the end and ended with status
-    0. It still goes on (nothing tells it to stop), but ends with 130 and its line, and
-    nothing else on stderr."""
+    one raised in a finalizer or in a callback of importlib's module locks (and prints
+    "Exception ignored in ..."): the command went on to the end (a ``biped simulate``
+    stopped while it imported walked its 18 s) and ended with status 0. Now the stop is
+    delivered again and raised where it can propagate: the command stops there, with 130,
+    its line and nothing else on stderr. Library code that catches every exception keeps
+    it; the command ends with 130 all the same."""
     (tmp_path / "fake_swallow.py").write_text(SWALLOWED)
     code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
             f"from biped_core.processes import run; "
             f"sys.exit(run('fake_swallow:main', 130, 'fake: interrupted', interrupt=True))")
+    t0 = time.monotonic()
     proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
-    assert proc.stdout == "done\nstill going\n"
+    # It stops where the stop is raised again, "done"'s own print at the earliest
+    assert proc.stdout.startswith("done") and "still going" not in proc.stdout, proc.stdout
     assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
+    assert time.monotonic() - t0 < 20
     swallowed = tmp_path / "fake_swallowed.py"
     swallowed.write_text("import os, signal\ndef main():\n    try:\n"
                          "        os.kill(os.getpid(), signal.SIGTERM)\n"

@@ -4,9 +4,10 @@ Every console script enters through ``run``. A program's modules (scipy, Pinocch
 take seconds to import on a loaded machine: Python's own SIGINT handler would turn a
 Ctrl-C that comes meanwhile into a traceback out of some library's import, and SIGTERM or
 SIGHUP would kill the process by signal. ``run`` imports only ``signal``, ``ctypes`` and
-``importlib`` itself, handles SIGINT, SIGTERM and SIGHUP while the program's module is
-imported, and ends a program stopped there with its own status (0 for a node, as after any
-stop; 130 for a command) and at most one line. After the import:
+``importlib`` itself (and the builtins ``_thread`` and ``time``), handles SIGINT, SIGTERM
+and SIGHUP while the program's module is imported, and ends a program stopped there with
+its own status (0 for a node, as after any stop; 130 for a command) and at most one line.
+After the import:
 
 * a node's handlers are its ``run_node``'s (a stop sets a flag, the node closes, status 0);
 * a command (``interrupt=True``) gets KeyboardInterrupt for all three signals, so that a
@@ -19,11 +20,13 @@ parent ends (even SIGKILL), so that no child outlives the program that started i
 """
 from __future__ import annotations
 
+import _thread
 import ctypes
 import importlib
 import os
 import signal
 import sys
+import time
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 PR_SET_PDEATHSIG = 1        # prctl(2) option: the signal a child gets when its parent dies
@@ -34,12 +37,34 @@ class _StoppedWhileStarting(BaseException):
 
 
 _stops_seen: list[int] = []
+_ending: list[bool] = []        # ``run`` ends the program as stopped: a stop changes nothing
+INSIST_PERIOD = 0.1             # [s] how often a stop during the import is raised again
 
 
 def _stop(signum, _frame) -> None:
     _stops_seen.append(signum)
-    if len(_stops_seen) == 1:           # a second stop, while the first one ends the program,
-        raise _StoppedWhileStarting     # changes nothing
+    if _ending:                         # a second stop, while the first one ends the program,
+        return                          # changes nothing
+    if len(_stops_seen) == 1:
+        _insist(signum)
+    raise _StoppedWhileStarting
+
+
+def _insist(signum: int) -> None:
+    """Raise the stop again every ``INSIST_PERIOD`` until ``run`` ends the program, from a
+    thread of its own. An import can drop it without a trace (measured: a SIGTERM that came
+    while numpy.f2py's modules were compiled from source, imported by scipy's ``from numpy
+    import *``, did not end the import, and the program ended as stopped only once the
+    import was over, 4-7 s later on a loaded machine). Raised again, it ends the import at
+    the next place Python can propagate it; the import has nothing to clean up."""
+    main = _thread.get_ident()
+
+    def again() -> None:
+        while not _ending:
+            time.sleep(INSIST_PERIOD)
+            if not _ending:
+                signal.pthread_kill(main, signum)
+    _thread.start_new_thread(again, ())
 
 
 _interrupts: list[int] = []
@@ -57,9 +82,25 @@ def _interrupt(signum, _frame) -> None:
 def _unraisable(info) -> None:
     """A stop raised where Python cannot propagate it (a callback of importlib's module
     locks, a finalizer: "Exception ignored in ...") is not printed: ``run`` sees it in
-    ``_stops_seen`` or ``_interrupts``."""
-    if not isinstance(info.exc_value, (_StoppedWhileStarting, KeyboardInterrupt)):
+    ``_stops_seen`` or ``_interrupts``. A command's is delivered again (``_deliver_again``):
+    dropped, it let a ``biped simulate`` stopped while its modules still imported walk its
+    5000 steps to the end before it ended as stopped."""
+    if isinstance(info.exc_value, KeyboardInterrupt) and _interrupts:
+        _deliver_again(_interrupts[-1])
+    elif not isinstance(info.exc_value, (_StoppedWhileStarting, KeyboardInterrupt)):
         sys.__unraisablehook__(info)
+
+
+def _deliver_again(signum: int) -> None:
+    """Send stop ``signum`` once more to this thread (the main one: Python runs signal
+    handlers there), from a thread of its own: its handler then raises at the main
+    thread's next bytecode, out of the place that dropped the last one
+    (``signal.raise_signal`` would run the handler at once, in the hook, which drops it
+    again). Once the program's work is over the signal is ignored (``run``)."""
+    try:
+        _thread.start_new_thread(signal.pthread_kill, (_thread.get_ident(), signum))
+    except RuntimeError:                    # the interpreter is finalizing: nothing to stop
+        pass
 
 
 def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
@@ -86,6 +127,7 @@ def run(target: str, stopped_status: int = 0, stopped_line: str | None = None,
         for sig, handler in previous.items():
             signal.signal(sig, _interrupt if interrupt else handler)
     except _StoppedWhileStarting:
+        _ending.append(True)
         for sig in STOP_SIGNALS:             # a second signal now changes nothing
             signal.signal(sig, signal.SIG_IGN)
         if stopped_line:
