@@ -597,6 +597,34 @@ def test_a_stop_that_a_library_swallows_still_ends_the_command_as_stopped(tmp_pa
     assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
 
 
+HALF_BUILT = """
+import os, signal, time
+class Half:
+    def __init__(self):
+        os.kill(os.getpid(), signal.SIGTERM)    # the stop comes while it is built...
+        time.sleep(1)
+        self.handle = 1
+    def __del__(self):
+        del self.handle                         # ...and its finalizer fails (llvmlite's did)
+def main():
+    from biped_core.commands import exit_status
+    return exit_status("fake", Half)
+"""
+
+
+def test_what_a_stop_leaves_half_built_fails_to_finalize_quietly(tmp_path):
+    """A stop while numba compiled once printed llvmlite's "Exception ignored in ...
+    AttributeError" traceback after the command's line: an object the stop interrupted in
+    its constructor failed in its finalizer. After a stop, that is not printed."""
+    (tmp_path / "fake_half.py").write_text(HALF_BUILT)
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; "
+            f"sys.exit(run('fake_half:main', 130, 'fake: interrupted', interrupt=True))")
+    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
+    assert proc.stdout == ""
+
+
 def test_a_missing_module_still_says_the_workspace_is_not_sourced(tmp_path):
     (tmp_path / "fake_missing.py").write_text(
         "from biped_core.processes import not_sourced\ntry:\n    import no_such_module_here\n"

@@ -84,10 +84,14 @@ def _unraisable(info) -> None:
     locks, a finalizer: "Exception ignored in ...") is not printed: ``run`` sees it in
     ``_stops_seen`` or ``_interrupts``. A command's is delivered again (``_deliver_again``):
     dropped, it let a ``biped simulate`` stopped while its modules still imported walk its
-    5000 steps to the end before it ended as stopped."""
+    5000 steps to the end before it ended as stopped. Once a stop has come, the finalizers
+    of the objects it interrupted may fail too (llvmlite's, half built when a stop came
+    while numba compiled: "Exception ignored in ... AttributeError"); that is not printed
+    either: the program's one line says how it ended."""
     if isinstance(info.exc_value, KeyboardInterrupt) and _interrupts:
         _deliver_again(_interrupts[-1])
-    elif not isinstance(info.exc_value, (_StoppedWhileStarting, KeyboardInterrupt)):
+    elif not (_interrupts or _stops_seen or
+              isinstance(info.exc_value, (_StoppedWhileStarting, KeyboardInterrupt))):
         sys.__unraisablehook__(info)
 
 
