@@ -1,4 +1,5 @@
-"""The per-tick state observer on the sensor path (``estimation``, ``--observer``)."""
+"""The per-tick state observers on the sensor path (``estimation``: ``--observer``, fixed
+gains, and ``--kalman``, an extended Kalman filter)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -13,6 +14,7 @@ from biped_core.model import NX
 from biped_core.modes import SimMode
 from biped_core.plants import Conditions, PlantSpec, conditions
 from biped_core.robustness import WALK_TOL, directions, start_task
+from biped_core.sensing import NoiseSpec
 from biped_core.walking import walk
 
 
@@ -23,17 +25,20 @@ def _start(library, params, k: int = 0) -> np.ndarray:
     return x0
 
 
-def test_on_the_design_model_without_noise_the_estimate_is_the_state(params, library):
+@pytest.mark.parametrize("estimator", [{"observer": (0.01, 1.0)}, {"kalman": (0.0, 0.0)}],
+                         ids=["fixed-gains", "kalman"])
+def test_on_the_design_model_without_noise_the_estimate_is_the_state(params, library,
+                                                                     estimator):
     """Measured exactly, each tick's prediction is the plant's own tick: the estimates are
     the states, and the walk is the walk without an observer but for the x^- predicted to
     the impact time by another integrator (within its tolerance)."""
     x0 = _start(library, params)
     walks = []
-    for observer in (None, (0.01, 1.0)):
-        cond = Conditions(observer=observer)
+    for est in ({}, estimator):
+        cond = Conditions(**est)
         sim, settings, sup = walk_setup(params, library, "gait1", "K1", SimMode.SAMPLED,
                                         WALK_TOL, None, cond)
-        assert (sim.observer is None) == (observer is None)
+        assert (sim.observer is None) == (not est)
         estimates = []
         measure = sim.measure_pre_impact
         sim.measure_pre_impact = lambda x, m=measure: estimates.append((x, m(x))) or \
@@ -64,6 +69,24 @@ def test_the_observer_settles_a_noisy_walk_that_the_raw_measurement_does_not(par
     assert observed["final_step_change"] < params.feedback.settle_tol < raw["final_step_change"]
 
 
+def test_the_kalman_filter_settles_noise_on_angles_and_rates_which_fixed_gains_do_not(
+        params, library):
+    """Gait 1 under K1, sigma 1e-5 rad on the angles and 1e-4 rad/s on the rates (the study's
+    first start and seed): neither the raw measurement nor the fixed-gain observer settles
+    it; the Kalman filter's gain, computed from the noise, does, every step valid."""
+    x0 = _start(library, params)
+    noisy = ME.point_conditions(params, Conditions(noise=NoiseSpec(0.0, 1e-4)),
+                                {"noise_angle": 1e-5})
+    mode = ME.walk_mode(noisy, None)
+    raw, fixed, kalman = [start_task((params, library, "gait1", "K1", ME.SWEEP_STEPS, x0, mode,
+                                      replace(noisy, **est)))
+                          for est in ({}, {"observer": (0.1, 0.1)}, {"kalman": (0.0, 0.0)})]
+    for unsettled in (raw, fixed):
+        assert not unsettled["converged"] and unsettled["violation"] is None, unsettled
+    assert kalman["converged"] and kalman["fell"] is None and kalman["violation"] is None
+    assert kalman["final_step_change"] < params.feedback.settle_tol < raw["final_step_change"]
+
+
 def test_one_step_on_its_own_starts_a_fresh_estimate(params, library):
     """``simulate_step`` (one step from a given x+) with an observer: its first estimate is
     that step's measurement, whatever an earlier walk left; on the exact design model the
@@ -89,9 +112,21 @@ def test_bad_observer_gains_are_rejected_naming_the_option(params, gains):
         conditions(params, observer=gains)
 
 
+@pytest.mark.parametrize("sigmas", [(-1e-6, 0.0), (float("inf"), 0.0), (0.0,), ("a", 0.0)])
+def test_bad_process_noise_is_rejected_naming_the_option(params, sigmas):
+    with pytest.raises(InputError, match="--kalman: two process noise sigmas >= 0"):
+        conditions(params, kalman=sigmas)
+
+
 def test_the_observer_needs_the_rigid_impact_and_a_sweep_keeps_it(params):
-    with pytest.raises(InputError, match="rigid and mujoco-pinned only"):
-        Conditions(PlantSpec("mujoco"), observer=(0.1, 1.0))
+    for est in ({"observer": (0.1, 1.0)}, {"kalman": (0.0, 0.0)}):
+        with pytest.raises(InputError, match="rigid and mujoco-pinned only"):
+            Conditions(PlantSpec("mujoco"), **est)
+    with pytest.raises(InputError, match="--observer and --kalman are two observers"):
+        conditions(params, observer=(0.1, 1.0), kalman=(0.0, 0.0))
+    kept = ME.point_conditions(params, conditions(params, kalman=(1e-6, 1e-4)),
+                               {"noise_rate": 1e-4})
+    assert kept.kalman == (1e-6, 1e-4) and ME.walk_mode(kept, None) == SimMode.SAMPLED
     base = conditions(params, observer=(0.01, 1.0), compensate_delay=2)
     point = ME.point_conditions(params, base, {"noise_angle": 1e-5})
     assert point.observer == (0.01, 1.0) and point.compensate_delay == 2

@@ -58,6 +58,11 @@ def _plant(p: argparse.ArgumentParser) -> None:
                         "fractions of the measurement's departure from it, each in (0, 1]) "
                         "instead of the noisy measurement (engines rigid and mujoco-pinned, "
                         "sampled mode)")
+    g.add_argument("--kalman", nargs=2, type=float, metavar=("Q_ANGLE", "Q_RATE"),
+                   help="as --observer, with the gain of an extended Kalman filter from the "
+                        "--noise sigmas and a process noise of these sigmas per tick [rad, "
+                        "rad/s] (the model error allowed for; 0 0: the design model is the "
+                        "plant)")
     g.add_argument("--free-running", type=float, metavar="P",
                    help="the free-running ROS loop's drives: each step's first command acts "
                         "at once, then each tick's torque is the previous tick's command, or "

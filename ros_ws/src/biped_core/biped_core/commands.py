@@ -55,7 +55,7 @@ def conditions(args, params):
     from .plants import conditions as make
     cond = make(params, args.engine, args.plant_params, args.model_error, args.delay_ticks,
                 args.saturate, args.noise, args.noise_seed, args.gains, args.free_running,
-                args.compensate_delay, args.observer)
+                args.compensate_delay, args.observer, args.kalman)
     return cond, walk_mode(cond, args.mode)
 
 

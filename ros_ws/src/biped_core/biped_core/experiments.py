@@ -12,7 +12,7 @@ import numpy as np
 from . import constraints as C
 from .delay_compensation import DelayPredictor
 from .errors import InputError
-from .estimation import TickObserver
+from .estimation import KalmanObserver, TickObserver
 from .hybrid import Simulator
 from .library import GaitLibrary
 from .model import NQ, NU, NX
@@ -102,6 +102,8 @@ def walk_setup(params, lib: GaitLibrary, gait: str, policy: str, mode: SimMode, 
         sim.predictor = DelayPredictor(sim.controller.model, cond.compensate_delay)
     if cond.observer is not None:
         sim.observer = TickObserver(sim.controller.model, *cond.observer)
+    elif cond.kalman is not None:
+        sim.observer = KalmanObserver(sim.controller.model, cond.noise, cond.kalman)
     settings = StepSettings.from_params(params, g.step_duration, mode=mode, rtol=tol, atol=tol,
                                         record_dt=record_dt)
     engine, rate = cond.plant.engine, settings.control_rate

@@ -101,7 +101,7 @@ def point_conditions(params, base: Conditions, point: dict[str, float]) -> Condi
 def walk_mode(cond: Conditions, mode: SimMode | None) -> SimMode:
     """The mode a condition needs: sampled for what acts at the control rate."""
     sampled = walks_sampled(cond.plant, cond.noise.active) or bool(cond.compensate_delay) or \
-        cond.observer is not None
+        cond.estimated
     return SimMode(mode) if mode is not None else (SimMode.SAMPLED if sampled
                                                    else SimMode.CONTINUOUS)
 

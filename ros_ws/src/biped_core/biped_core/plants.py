@@ -27,7 +27,7 @@ from . import constraints as C
 from .actuators import MAX_DELAY_TICKS, Actuators
 from .delay_compensation import compensated_ticks
 from .errors import InputError
-from .estimation import observer_gains
+from .estimation import observer_gains, process_noise
 from .model import NQ, NU, NX, BipedModel, as_state
 from .modes import Engine, choice
 from .params import PLANT_KEYS, Params, load_overlay, plant_value, with_plant_values
@@ -186,6 +186,8 @@ class Conditions:
                                     # (``delay_compensation``; 0: none)
     observer: tuple[float, float] | None = None   # the gains of a state observer on the
                                     # sensor path (``estimation``; None: the measurements)
+    kalman: tuple[float, float] | None = None     # the process noise of a Kalman filter on
+                                    # the sensor path instead (``estimation``)
     step_to_step: bool = False      # judge convergence by the step-to-step change even where
                                     # the orbit is known (a sweep judges all points alike)
 
@@ -193,18 +195,28 @@ class Conditions:
         if self.gains not in GAINS:
             raise InputError(f"unknown gains {self.gains!r}; expected one of {', '.join(GAINS)}")
         compensated_ticks(self.compensate_delay, "--compensate-delay")
+        if self.observer is not None and self.kalman is not None:
+            raise InputError("--observer and --kalman are two observers: name one")
         if self.observer is not None:
             object.__setattr__(self, "observer", observer_gains(self.observer))
-            if self.plant.engine == Engine.MUJOCO:
-                raise InputError("--observer predicts each step's start by the design "
-                                 "model's rigid impact, and MuJoCo's contact starts a step "
-                                 "at its touchdown: the engines rigid and mujoco-pinned only")
+        if self.kalman is not None:
+            object.__setattr__(self, "kalman", process_noise(self.kalman))
+        if self.estimated and self.plant.engine == Engine.MUJOCO:
+            name = "--observer" if self.observer is not None else "--kalman"
+            raise InputError(f"{name} predicts each step's start by the design model's rigid "
+                             f"impact, and MuJoCo's contact starts a step at its touchdown: "
+                             f"the engines rigid and mujoco-pinned only")
+
+    @property
+    def estimated(self) -> bool:
+        """The controller and the supervisor use an observer's estimate of the state."""
+        return self.observer is not None or self.kalman is not None
 
     @property
     def nominal(self) -> bool:
         """The design model itself, measured exactly, under the plain controller."""
         return self.plant.is_design_model and not self.noise.active and \
-            not self.compensate_delay and self.observer is None
+            not self.compensate_delay and not self.estimated
 
     @property
     def stochastic(self) -> bool:
@@ -222,20 +234,22 @@ class Conditions:
                 "noise": {"angle": self.noise.angle, "rate": self.noise.rate,
                           "seed": self.noise.seed},
                 "gains": self.gains, "compensate_delay": self.compensate_delay,
-                "observer": list(self.observer) if self.observer else None}
+                "observer": list(self.observer) if self.observer else None,
+                "kalman": list(self.kalman) if self.kalman is not None else None}
 
 
 def conditions(params: Params, engine=Engine.RIGID, plant_params=None, model_error=(),
                delay_ticks: int = 0, saturate: bool = False, noise=(0.0, 0.0),
                noise_seed: int = 0, gains: str = "own",
                free_running: float | None = None, compensate_delay: int = 0,
-               observer=None) -> Conditions:
+               observer=None, kalman=None) -> Conditions:
     """``Conditions`` from the options of a command (``--engine``, ``--plant-params``,
     ``--model-error NAME=REL ...``, ``--delay-ticks``, ``--saturate``, ``--noise ANGLE RATE``,
     ``--noise-seed`` (which also seeds the misses), ``--gains``, ``--free-running``,
-    ``--compensate-delay``, ``--observer``)."""
+    ``--compensate-delay``, ``--observer``, ``--kalman``)."""
     from .params import parse_model_error
     spec = PlantSpec.from_options(params, engine, plant_params, parse_model_error(model_error),
                                   delay_ticks, saturate, free_running, noise_seed)
     return Conditions(spec, NoiseSpec(float(noise[0]), float(noise[1]), int(noise_seed)), gains,
-                      int(compensate_delay), None if observer is None else tuple(observer))
+                      int(compensate_delay), None if observer is None else tuple(observer),
+                      None if kalman is None else tuple(kalman))

@@ -92,6 +92,9 @@ def plant_line(plant: dict, gains_of: str | None = None) -> str:
     if plant.get("observer"):
         parts.append("a state observer of gains {:g} (angles), {:g} (rates)"
                      .format(*plant["observer"]))
+    if plant.get("kalman") is not None:
+        parts.append("a Kalman filter of process noise {:g} rad, {:g} rad/s per tick"
+                     .format(*plant["kalman"]))
     return "plant: " + ", ".join(parts)
 
 
