@@ -476,6 +476,16 @@ def test_a_stop_at_any_moment_of_a_commands_start_is_clean(cmd, line):
         assert (code, text.strip()) == (130, line), (delay, text[-1500:])
 
 
+def _run_fake(tmp_path, source: str, args: str) -> subprocess.CompletedProcess:
+    """A program of module ``source`` (written as fake_mod.py in ``tmp_path``) entered as
+    the project's are, ``processes.run('fake_mod:main', ARGS)``, its exit status what that
+    returns."""
+    (tmp_path / "fake_mod.py").write_text(source)
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
+            f"from biped_core.processes import run; sys.exit(run('fake_mod:main'{args}))")
+    return subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+
+
 FAKE_EXTENSION = """
 import os, signal, time
 from biped_core.processes import not_sourced
@@ -513,11 +523,7 @@ def test_a_stop_that_an_import_wraps_in_another_error_is_a_stop(tmp_path, module
     stopped while rclpy initialized once said, nor a traceback of a RuntimeError, as a
     controller stopped while numpy created a class once printed: the program ends as
     stopped."""
-    (tmp_path / "fake_ext.py").write_text(module)
-    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
-            f"from biped_core.processes import run; "
-            f"run('fake_ext:main', {status}, {line or None!r})")
-    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, module, f", {status}, {line or None!r}")
     assert proc.returncode == status, proc.stderr
     assert proc.stdout == "" and proc.stderr.strip() == line
 
@@ -540,12 +546,8 @@ def test_a_stop_that_an_import_drops_still_ends_it_at_once(tmp_path, status, lin
     """A stop during the import that the import drops (a SIGTERM while numpy.f2py was
     compiled from source once did not end it) is raised again until the program ends: it
     ended as stopped only once the import was over, 4-7 s later."""
-    (tmp_path / "fake_drop.py").write_text(FAKE_DROPPING)
-    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
-            f"from biped_core.processes import run; "
-            f"run('fake_drop:main', {status}, {line or None!r})")
     t0 = time.monotonic()
-    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, FAKE_DROPPING, f", {status}, {line or None!r}")
     took = time.monotonic() - t0
     assert proc.returncode == status, proc.stderr
     assert proc.stdout == "" and proc.stderr.strip() == line
@@ -578,22 +580,16 @@ def test_a_stop_that_a_library_swallows_still_ends_the_command_as_stopped(tmp_pa
     delivered again and raised where it can propagate: the command stops there, with 130,
     its line and nothing else on stderr. Library code that catches every exception keeps
     it; the command ends with 130 all the same."""
-    (tmp_path / "fake_swallow.py").write_text(SWALLOWED)
-    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
-            f"from biped_core.processes import run; "
-            f"sys.exit(run('fake_swallow:main', 130, 'fake: interrupted', interrupt=True))")
+    command = ", 130, 'fake: interrupted', interrupt=True"
     t0 = time.monotonic()
-    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, SWALLOWED, command)
     # It stops where the stop is raised again, "done"'s own print at the earliest
     assert proc.stdout.startswith("done") and "still going" not in proc.stdout, proc.stdout
     assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
     assert time.monotonic() - t0 < 20
-    swallowed = tmp_path / "fake_swallowed.py"
-    swallowed.write_text("import os, signal\ndef main():\n    try:\n"
-                         "        os.kill(os.getpid(), signal.SIGTERM)\n"
-                         "    except BaseException:\n        pass\n    return 0\n")
-    proc = subprocess.run([rosutil.PY, "-c", code.replace("fake_swallow:", "fake_swallowed:")],
-                          capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, "import os, signal\ndef main():\n    try:\n"
+                     "        os.kill(os.getpid(), signal.SIGTERM)\n"
+                     "    except BaseException:\n        pass\n    return 0\n", command)
     assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
 
 
@@ -616,22 +612,15 @@ def test_what_a_stop_leaves_half_built_fails_to_finalize_quietly(tmp_path):
     """A stop while numba compiled once printed llvmlite's "Exception ignored in ...
     AttributeError" traceback after the command's line: an object the stop interrupted in
     its constructor failed in its finalizer. After a stop, that is not printed."""
-    (tmp_path / "fake_half.py").write_text(HALF_BUILT)
-    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
-            f"from biped_core.processes import run; "
-            f"sys.exit(run('fake_half:main', 130, 'fake: interrupted', interrupt=True))")
-    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, HALF_BUILT, ", 130, 'fake: interrupted', interrupt=True")
     assert proc.returncode == 130 and proc.stderr.strip() == "fake: interrupted", proc.stderr
     assert proc.stdout == ""
 
 
 def test_a_missing_module_still_says_the_workspace_is_not_sourced(tmp_path):
-    (tmp_path / "fake_missing.py").write_text(
-        "from biped_core.processes import not_sourced\ntry:\n    import no_such_module_here\n"
-        "except ImportError as exc:\n    not_sourced('fake_node', exc)\ndef main(): pass\n")
-    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); "
-            f"from biped_core.processes import run; run('fake_missing:main')")
-    proc = subprocess.run([rosutil.PY, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = _run_fake(tmp_path, "from biped_core.processes import not_sourced\ntry:\n"
+                     "    import no_such_module_here\nexcept ImportError as exc:\n"
+                     "    not_sourced('fake_node', exc)\ndef main(): pass\n", "")
     assert proc.returncode == 2
     assert proc.stderr.startswith("fake_node: cannot import 'no_such_module_here': the "
                                   "workspace is not sourced.")
