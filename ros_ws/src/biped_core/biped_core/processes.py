@@ -83,8 +83,8 @@ def _unraisable(info) -> None:
     """A stop raised where Python cannot propagate it (a callback of importlib's module
     locks, a finalizer: "Exception ignored in ...") is not printed: ``run`` sees it in
     ``_stops_seen`` or ``_interrupts``. A command's is delivered again (``_deliver_again``):
-    dropped, it let a ``biped simulate`` stopped while its modules still imported walk its
-    5000 steps to the end before it ended as stopped. Once a stop has come, the finalizers
+    dropped, it let the command's work go on to its end before the command ended as
+    stopped (a fake command's finalizer in a test). Once a stop has come, the finalizers
     of the objects it interrupted may fail too (llvmlite's, half built when a stop came
     while numba compiled: "Exception ignored in ... AttributeError"); that is not printed
     either: the program's one line says how it ended."""
