@@ -87,6 +87,31 @@ def test_the_kalman_filter_settles_noise_on_angles_and_rates_which_fixed_gains_d
     assert kalman["final_step_change"] < params.feedback.settle_tol < raw["final_step_change"]
 
 
+def test_the_kalman_filter_takes_a_noiseless_measurement_as_nearly_exact(params, library):
+    """Noise on the angles only: the rates' sigma is 0, taken as ``EXACT_SIGMA`` (a zero R
+    with a pseudo-inverse dropped the exact rates, and most walks fell). The first start
+    settles, every step valid, and its estimated rates stay on the measured ones."""
+    from biped_core.estimation import EXACT_SIGMA, KalmanObserver
+    from biped_core.model import NQ
+    x0 = _start(library, params)
+    noisy = ME.point_conditions(params, Conditions(), {"noise_angle": 1e-5})
+    rates = []
+    tick = KalmanObserver.tick
+
+    def watched(self, y, *args):
+        x = tick(self, y, *args)
+        rates.append(float(np.max(np.abs(x[NQ:] - y[NQ:]))))
+        return x
+    KalmanObserver.tick = watched
+    try:
+        result = start_task((params, library, "gait1", "K1", ME.SWEEP_STEPS, x0,
+                             ME.walk_mode(noisy, None), replace(noisy, kalman=(0.0, 0.0))))
+    finally:
+        KalmanObserver.tick = tick
+    assert result["converged"] and result["fell"] is None and result["violation"] is None
+    assert len(rates) > 1000 and max(rates) < 1e3 * EXACT_SIGMA, max(rates)
+
+
 def test_one_step_on_its_own_starts_a_fresh_estimate(params, library):
     """``simulate_step`` (one step from a given x+) with an observer: its first estimate is
     that step's measurement, whatever an earlier walk left; on the exact design model the
