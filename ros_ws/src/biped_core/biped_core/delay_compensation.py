@@ -60,8 +60,7 @@ class DelayPredictor:
         self.ticks = ticks
         self._sent: deque = deque(maxlen=self.ticks)   # in flight, the oldest first
         self._stance: int | None = None                # the convention they are in
-        self._plant: TickPlant | None = None
-        self._settings: StepSettings | None = None     # what it is configured for
+        self._loop = None                              # rigid.DesignLoop, at first use
 
     def restart(self) -> None:
         """A new run: nothing in flight (its first command fills the drives' line)."""
@@ -77,13 +76,10 @@ class DelayPredictor:
     def _predictor(self, settings: StepSettings) -> TickPlant:
         """The design model's zero-order-hold loop (``rigid.Plant``, unjudged): the
         controller's own model, imported only by a controller that compensates."""
-        if self._plant is None:
-            from .rigid import Plant
-            self._plant = Plant(self.model, settings, None)
-        elif settings is not self._settings:     # once per settings, not at every command
-            self._plant.configure(settings)
-        self._settings = settings
-        return self._plant
+        if self._loop is None:
+            from .rigid import DesignLoop
+            self._loop = DesignLoop(self.model)
+        return self._loop.plant(settings)
 
     def command(self, controller: Controller, output: Output,
                 next_output: Callable[[np.ndarray], Output], x: np.ndarray, step: int,

@@ -46,7 +46,7 @@ from scipy.integrate import solve_ivp
 from . import finite_diff
 from .errors import InputError
 from .model import NQ, NX, BipedModel, actuation
-from .rigid import Plant
+from .rigid import DesignLoop
 from .sensing import NoiseSpec
 from .settings import StepSettings
 
@@ -54,27 +54,26 @@ IMPACT_STEP = 1e-7      # [rad, rad/s] the central differences of the impact map
 EXACT_SIGMA = 1e-9      # [rad, rad/s] the sigma a noiseless measurement is taken to have
 
 
+def _pair(values, what: str, valid, expected: str) -> tuple[float, float]:
+    """Two floats each ``valid``, or InputError naming ``what`` and what was ``expected``."""
+    try:
+        pair = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: {expected}, got {values!r}") from None
+    if len(pair) != 2 or not all(math.isfinite(v) and valid(v) for v in pair):
+        raise InputError(f"{what}: {expected}, got {values!r}")
+    return pair
+
+
 def process_noise(sigmas, what: str = "--kalman") -> tuple[float, float]:
     """(sigma on the angles [rad], on the rates [rad/s]) per tick, each finite and >= 0, or
     InputError naming ``what``."""
-    try:
-        values = tuple(float(g) for g in sigmas)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: two process noise sigmas >= 0, got {sigmas!r}") from None
-    if len(values) != 2 or not all(math.isfinite(g) and g >= 0.0 for g in values):
-        raise InputError(f"{what}: two process noise sigmas >= 0, got {sigmas!r}")
-    return values
+    return _pair(sigmas, what, lambda v: v >= 0.0, "two process noise sigmas >= 0")
 
 
 def observer_gains(gains, what: str = "--observer") -> tuple[float, float]:
     """(gain on the angles, gain on the rates), each in (0, 1], or InputError naming ``what``."""
-    try:
-        values = tuple(float(g) for g in gains)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: two gains in (0, 1], got {gains!r}") from None
-    if len(values) != 2 or not all(math.isfinite(g) and 0.0 < g <= 1.0 for g in values):
-        raise InputError(f"{what}: two gains in (0, 1], got {gains!r}")
-    return values
+    return _pair(gains, what, lambda v: 0.0 < v <= 1.0, "two gains in (0, 1]")
 
 
 class TickObserver:
@@ -85,8 +84,7 @@ class TickObserver:
         self.model = model
         self.alpha = np.concatenate((np.full(NQ, gains[0]), np.full(NQ, gains[1])))
         self._x: np.ndarray | None = None        # the estimate, or the next step's x+ predicted
-        self._plant: Plant | None = None          # the design model's loop, one tick at a time
-        self._settings: StepSettings | None = None   # ... configured for these
+        self._loop = DesignLoop(model)            # the design model's, one tick at a time
 
     def restart(self) -> None:
         """A new walk: no estimate yet (its first measurement is its first estimate)."""
@@ -120,17 +118,12 @@ class TickObserver:
         """The estimate at the next tick of step ``step``, after the command ``u`` was held
         over the last one, from its measurement ``y``. Where the design model would end the
         step within that tick (the plant did not), the measurement itself."""
-        if self._plant is None:
-            self._plant = Plant(self.model, settings, None)
-        elif settings is not self._settings:
-            self._plant.configure(settings)
-        self._settings = settings
-        last = self._x
-        self._plant.begin(last, step, stance)
-        if self._plant.tick(u).record is not None:
+        plant, last = self._loop.plant(settings), self._x
+        plant.begin(last, step, stance)
+        if plant.tick(u).record is not None:
             return self._fresh(y)
-        self._propagate(last, u, self._plant.dt, settings)
-        self._x = self._correct(self._plant.x, y)
+        self._propagate(last, u, plant.dt, settings)
+        self._x = self._correct(plant.x, y)
         return self._x
 
     def pre_impact(self, y: np.ndarray, u: np.ndarray, duration: float,
@@ -167,6 +160,7 @@ class KalmanObserver(TickObserver):
         self.R = np.diag(np.repeat(sigma ** 2, NQ))
         self.Q = np.diag(np.repeat([q[0] ** 2, q[1] ** 2], NQ))
         self.P: np.ndarray | None = None
+        self._I = np.eye(NX)
         self._J = np.zeros((NX, NX))
         self._J[:NQ, NQ:] = np.eye(NQ)
 
@@ -180,7 +174,7 @@ class KalmanObserver(TickObserver):
 
     def _correct(self, predicted: np.ndarray, y: np.ndarray) -> np.ndarray:
         gain = np.linalg.solve(self.P + self.R, self.P).T     # P (P + R)^-1, both symmetric
-        rest = np.eye(NX) - gain
+        rest = self._I - gain
         self.P = rest @ self.P @ rest.T + gain @ self.R @ gain.T
         return predicted + gain @ (y - predicted)
 
@@ -191,7 +185,7 @@ class KalmanObserver(TickObserver):
         J = self._J
         J[NQ:, :NQ], J[NQ:, NQ:] = ddq_dq, ddq_dv
         Jh = J * duration
-        A = np.eye(NX) + Jh + 0.5 * Jh @ Jh
+        A = self._I + Jh + 0.5 * Jh @ Jh
         self.P = A @ self.P @ A.T + self.Q * (duration * settings.control_rate)
 
     def _through_impact(self, x_minus: np.ndarray) -> None:

@@ -149,3 +149,22 @@ class Plant(TickPlant):
         ev, te, xe = locate(events, hits, RkDenseOutput(t0, t1, x, K.T.dot(RK45.P)), t0, t1,
                             y1)
         return te, xe, ev.name
+
+
+class DesignLoop:
+    """The design model's zero-order-hold loop for a prediction (``Plant``, unjudged: the
+    delay predictor's, the observer's): built at its first use and configured once per
+    settings object, not at every tick."""
+
+    def __init__(self, model: BipedModel):
+        self.model = model
+        self._plant: Plant | None = None
+        self._settings: StepSettings | None = None     # what it is configured for
+
+    def plant(self, settings: StepSettings) -> Plant:
+        if self._plant is None:
+            self._plant = Plant(self.model, settings, None)
+        elif settings is not self._settings:
+            self._plant.configure(settings)
+        self._settings = settings
+        return self._plant
