@@ -228,6 +228,41 @@ def scheduling(pid: int = 0) -> str:
     return f"{name} {prio}" if name else "SCHED_OTHER"
 
 
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+
+
+class LatencyRequest:
+    """Linux's PM QoS request on the CPUs' wake-up latency, as a real-time loop holds it
+    (cyclictest does): while it is held, no idle CPU enters an idle state that takes longer
+    than ``us`` microseconds to leave (0: idle CPUs poll instead of halting, at 100 % of
+    each). The kernel drops the request when its file closes, however the process ends.
+    Where the device cannot be opened or written (it needs root), nothing is held and
+    ``refused`` says why."""
+
+    def __init__(self, us: int, device: str = CPU_LATENCY_DEVICE):
+        self.us, self.device, self.fd, self.refused = us, device, None, ""
+        try:
+            self.fd = os.open(device, os.O_WRONLY)
+            os.write(self.fd, us.to_bytes(4, sys.byteorder, signed=True))
+        except OSError as exc:
+            self.release()
+            needs = "; it needs root" if isinstance(exc, PermissionError) else ""
+            self.refused = f"{device}: {exc.strerror or exc}{needs}"
+
+    def describe(self) -> str:
+        """What a program says of the request: held, or why not."""
+        if self.refused:
+            return (f"the CPUs' wake-up latency is not held ({self.refused}): the idle CPUs "
+                    f"sleep as the system has them")
+        return (f"no idle CPU sleeps deeper than it can leave in {self.us} µs while this runs "
+                f"({self.device}{': idle CPUs poll, each at 100 %' if self.us == 0 else ''})")
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
 def handles_stop(pid: int) -> bool:
     """Whether process ``pid`` handles every stop signal itself yet (``SigCgt`` of
     /proc/PID/status): a program entered through ``run`` does from before its first import.

@@ -149,6 +149,9 @@ def cmd_bench(args) -> int:
     return 0
 
 
+MAX_LATENCY_US = 2_000_000_000     # Linux's PM QoS: its default, "no constraint"
+
+
 def _rt_priority(text: str) -> int:
     try:
         n = int(text)
@@ -157,6 +160,13 @@ def _rt_priority(text: str) -> int:
     if not 0 <= n <= 99:
         raise argparse.ArgumentTypeError(f"expected a priority in 0..99, got {text!r}")
     return n
+
+
+def _microseconds(text: str) -> int:
+    if not (text.isascii() and text.isdigit() and int(text) <= MAX_LATENCY_US):
+        raise argparse.ArgumentTypeError(f"expected a whole number of microseconds in "
+                                         f"0..{MAX_LATENCY_US}, got {text!r}")
+    return int(text)
 
 
 def _loop_cpu(text: str):
@@ -194,6 +204,11 @@ def _launch_options(p: argparse.ArgumentParser) -> None:
                    help="apart (default): the simulator alone on the loop's CPU, the "
                         "controller with the other nodes; together: the simulator and the "
                         "controller on it")
+    p.add_argument("--cpu-latency", type=_microseconds, metavar="US",
+                   help="while the run goes, keep every idle CPU able to wake within US "
+                        "microseconds (Linux's /dev/cpu_dma_latency, as real-time loops "
+                        "do; needs root); 0: idle CPUs poll instead of halting, which costs "
+                        "each its whole time (default: the system's idle states)")
     p.add_argument("--foxglove", type=int, metavar="PORT", help="also serve the live topics "
                    "to Foxglove's app on this port of 127.0.0.1 (a Foxglove WebSocket server)")
     g = p.add_argument_group("the plant (the controller and the gait manager never read it)")

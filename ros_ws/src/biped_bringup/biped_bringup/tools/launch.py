@@ -167,6 +167,7 @@ def run(args) -> int:
     from biped_bringup.tools.domains import check_domain, claim
     from biped_bringup.tools.system import System, loop_placement, loop_priority, pin_loop
     from biped_core.mcaplog import empty_log
+    from biped_core.processes import LatencyRequest
     scenario, _, cond = check_inputs(args)
     requested = requested_domain(args.domain_id)
     if requested is not None:
@@ -191,8 +192,10 @@ def run(args) -> int:
         say(f"biped-ros: to talk to this run from another shell: export ROS_DOMAIN_ID={domain}",
             err=False)
     placement = loop_placement(args.loop_cpu, cpu, lockstep, args.loop_layout)
-    if placement:
-        say(f"biped-ros: {placement}", err=False)
+    latency = None if args.cpu_latency is None else LatencyRequest(args.cpu_latency)
+    for line in (placement, latency and latency.describe()):
+        if line:
+            say(f"biped-ros: {line}", err=False)
     system = System(out, domain, overrides, record=not args.no_record,
                     rt_priority=loop_priority(args.rt_priority, lockstep), loop_cpu=cpu,
                     loop_layout=args.loop_layout)
@@ -225,9 +228,9 @@ def run(args) -> int:
         client.destroy_node()
         rclpy.try_shutdown()
         unclean = system.stop()
-        lock.release()
-        if cpu_lock is not None:
-            cpu_lock.release()
+        for claimed in (lock, cpu_lock, latency):
+            if claimed is not None:
+                claimed.release()
     for name, code in unclean.items():
         if failure is None or name not in failure:
             failure = failure or system.death(name, code)

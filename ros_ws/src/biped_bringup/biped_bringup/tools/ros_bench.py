@@ -133,13 +133,15 @@ def ros_bench(runs: int = 3) -> dict:
     each run (the floor itself moves by up to 2x within minutes here); the same under
     SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); at
     normal scheduling, also the floor with the loop's work (``work_floor``); one run of the
-    demo on MuJoCo's contact engine, and one free-running (its deadline misses)."""
+    demo on MuJoCo's contact engine, one free-running (its deadline misses), and a round
+    with the idle CPUs polling (``polling_round``)."""
     from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
     stats, floors, worked = rounds(runs, work=True)
     rt_stats, rt_floors, _ = rounds(runs, RT_PRIORITY)
     unpinned = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     free = launch_stats(demo_scenario(), "--free-running")
+    polled = polling_round()
 
     def median(key: str, of: list[dict] = stats) -> float:
         return statistics.median(st[key] for st in of)
@@ -190,7 +192,36 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_free_running_round_trip_us_p99": free["tick_round_trip_us_p99"],
             "ros_free_running_scheduling": free["scheduling"],
             "ros_lockstep_rtf_mujoco": mj["real_time_factor"],
-            "ros_tick_us_mujoco": mj["ros_tick_us"]}
+            "ros_tick_us_mujoco": mj["ros_tick_us"], **polled}
+
+
+def polling_round() -> dict:
+    """One round with every idle CPU polling instead of halting (``--cpu-latency 0``: a
+    floor measured under the bench's own request, then the demo in lockstep on the rigid
+    plant and on MuJoCo's contact, each launched with the option): the floor, the tick, their
+    ratio and the real-time factors (``_polling`` keys); where the request is refused here
+    (it needs root), why (``ros_polling_refused``) and no figures."""
+    from biped_bringup.tools.system import pin_loop
+    from biped_core.processes import LatencyRequest
+    request = LatencyRequest(0)
+    try:
+        if request.refused:
+            return {"ros_polling_refused": request.refused}
+        cpu, claimed = pin_loop("auto", lockstep=True)
+        try:
+            floor = roundtrip_floor(loop_cpu=cpu)
+        finally:
+            if claimed is not None:
+                claimed.release()
+    finally:
+        request.release()
+    st = launch_stats(demo_scenario(), "--cpu-latency", "0")
+    mj = launch_stats(demo_scenario(), "--cpu-latency", "0", "--engine", "mujoco")
+    return {"ros_roundtrip_floor_us_polling": floor["us"],
+            "ros_tick_us_polling": st["ros_tick_us"],
+            "ros_tick_over_floor_polling": st["ros_tick_us"] / floor["us"],
+            "ros_lockstep_rtf_polling": st["real_time_factor"],
+            "ros_lockstep_rtf_mujoco_polling": mj["real_time_factor"]}
 
 
 def event_thread_wakeups(stats: list[dict], floors: list[dict]) -> dict:
