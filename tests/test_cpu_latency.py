@@ -109,3 +109,45 @@ def test_a_bad_cpu_latency_is_2_before_anything_starts(tmp_path, value):
         f"biped-ros launch: error: argument --cpu-latency: expected a whole number of " \
         f"microseconds in 0..2000000000, got {value!r}"
     assert not out.exists()
+
+
+def test_the_bench_measures_a_round_with_the_idle_cpus_polling(monkeypatch):
+    """``polling_round``: its floor under the bench's own request (held while it is measured,
+    released before the launches, which hold theirs), the launches with --cpu-latency 0, and
+    the ratio of their figures; where the request is refused, why and no figures."""
+    from biped_bringup.tools import ros_bench, system
+    from biped_core import processes
+    held, launched = [], []
+
+    class Request:
+        refused = ""
+
+        def __init__(self, us):
+            held.append(us)
+
+        def release(self):
+            held.append("released")
+
+    def floor(**kw):
+        assert held == [0]                  # measured under the request
+        return {"us": 100.0}
+
+    def launch(_scenario, *extra):
+        assert held == [0, "released"]
+        launched.append(extra)
+        return {"ros_tick_us": 250.0 if "mujoco" not in extra else 800.0,
+                "tick_plant_us_median": 40.0, "real_time_factor": 3.0 if not launched[1:] else 1.2}
+    monkeypatch.setattr(processes, "LatencyRequest", Request)
+    monkeypatch.setattr(system, "pin_loop", lambda *a, **k: (None, None))
+    monkeypatch.setattr(ros_bench, "roundtrip_floor", floor)
+    monkeypatch.setattr(ros_bench, "launch_stats", launch)
+    assert ros_bench.polling_round() == {
+        "ros_roundtrip_floor_us_polling": 100.0, "ros_tick_us_polling": 250.0,
+        "ros_tick_plant_us_polling": 40.0, "ros_tick_over_floor_polling": 2.5,
+        "ros_lockstep_rtf_polling": 3.0, "ros_lockstep_rtf_mujoco_polling": 1.2}
+    assert launched == [("--cpu-latency", "0"), ("--cpu-latency", "0", "--engine", "mujoco")]
+    Request.refused = "/dev/cpu_dma_latency: Permission denied; it needs root"
+    held.clear()
+    launched.clear()
+    assert ros_bench.polling_round() == {"ros_polling_refused": Request.refused}
+    assert held == [0, "released"] and launched == []

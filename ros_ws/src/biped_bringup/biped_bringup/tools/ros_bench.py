@@ -199,8 +199,8 @@ def polling_round() -> dict:
     """One round with every idle CPU polling instead of halting (``--cpu-latency 0``: a
     floor measured under the bench's own request, then the demo in lockstep on the rigid
     plant and on MuJoCo's contact, each launched with the option): the floor, the tick, their
-    ratio and the real-time factors (``_polling`` keys); where the request is refused here
-    (it needs root), why (``ros_polling_refused``) and no figures."""
+    ratio, the node's plant step and the real-time factors (``_polling`` keys); where the
+    request is refused here (it needs root), why (``ros_polling_refused``) and no figures."""
     from biped_bringup.tools.system import pin_loop
     from biped_core.processes import LatencyRequest
     request = LatencyRequest(0)
@@ -219,6 +219,7 @@ def polling_round() -> dict:
     mj = launch_stats(demo_scenario(), "--cpu-latency", "0", "--engine", "mujoco")
     return {"ros_roundtrip_floor_us_polling": floor["us"],
             "ros_tick_us_polling": st["ros_tick_us"],
+            "ros_tick_plant_us_polling": st["tick_plant_us_median"],
             "ros_tick_over_floor_polling": st["ros_tick_us"] / floor["us"],
             "ros_lockstep_rtf_polling": st["real_time_factor"],
             "ros_lockstep_rtf_mujoco_polling": mj["real_time_factor"]}
