@@ -98,6 +98,29 @@ def test_a_launch_holds_the_request_while_it_runs_and_says_so(tmp_path):
     assert rosutil.no_leftover_processes() == []
 
 
+@pytest.mark.ros
+def test_a_stopped_launch_releases_the_request(tmp_path):
+    """SIGTERM to a walk without a scenario: status 0, the request released, no process left."""
+    before = system_latency()
+    log = tmp_path / "out.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(["biped-ros", "launch", "--out", str(tmp_path / "run"),
+                                 "--no-record", "--cpu-latency", "0"], stdout=f,
+                                stderr=subprocess.STDOUT, text=True, env=env_for(None),
+                                cwd=ROOT)
+    try:
+        assert rosutil.wait_for_text(log, "Ctrl-C to stop", timeout=120), log.read_text()
+        if holdable():
+            assert system_latency() == 0
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 0, log.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert system_latency() == before
+    assert "Traceback" not in log.read_text() and rosutil.no_leftover_processes() == []
+
+
 @pytest.mark.parametrize("value", ["-1", "fast", "2000000001", "１"])
 def test_a_bad_cpu_latency_is_2_before_anything_starts(tmp_path, value):
     out = tmp_path / "run"
