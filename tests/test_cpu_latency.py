@@ -121,17 +121,25 @@ def test_a_stopped_launch_releases_the_request(tmp_path):
     assert "Traceback" not in log.read_text() and rosutil.no_leftover_processes() == []
 
 
-@pytest.mark.parametrize("value", ["-1", "fast", "2000000001", "１"])
-def test_a_bad_cpu_latency_is_2_before_anything_starts(tmp_path, value):
+def test_a_bad_cpu_latency_is_2_before_anything_starts(tmp_path, capsys):
+    from biped_bringup.tools.cli import build_parser
+
+    def expected(value: str) -> str:
+        return f"biped-ros launch: error: argument --cpu-latency: expected a whole number of " \
+            f"microseconds in 0..2000000000, got {value!r}"
     out = tmp_path / "run"
-    proc = subprocess.run(["biped-ros", "launch", "--out", str(out), f"--cpu-latency={value}"],
+    proc = subprocess.run(["biped-ros", "launch", "--out", str(out), "--cpu-latency=-1"],
                           capture_output=True, text=True, env=env_for(None), cwd=ROOT,
                           timeout=120)
     assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.strip().splitlines()[-1] == \
-        f"biped-ros launch: error: argument --cpu-latency: expected a whole number of " \
-        f"microseconds in 0..2000000000, got {value!r}"
+    assert proc.stderr.strip().splitlines()[-1] == expected("-1")
     assert not out.exists()
+    for value in ("fast", "2000000001", "１", ""):      # the same parser, in this process
+        with pytest.raises(SystemExit) as stop:
+            build_parser().parse_args(["launch", f"--cpu-latency={value}"])
+        assert stop.value.code == 2
+        assert capsys.readouterr().err.strip().splitlines()[-1] == expected(value)
+    assert build_parser().parse_args(["launch", "--cpu-latency", "0"]).cpu_latency == 0
 
 
 def test_the_bench_measures_a_round_with_the_idle_cpus_polling(monkeypatch):
