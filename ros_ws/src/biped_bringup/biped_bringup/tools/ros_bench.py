@@ -82,20 +82,26 @@ def rounds(runs: int, rt_priority: int = 0,
     as the launcher places the simulator and the controller) and, with ``work``, the floor
     with the loop's work: their statistics, the floors and the floors with work
     (``roundtrip_floor``; an empty list without ``work``)."""
-    from biped_bringup.tools.system import pin_loop
     stats, floors, worked = [], [], []
     for _ in range(runs):
-        cpu, claimed = pin_loop("auto", lockstep=True)      # the CPU a launch would take
-        try:
-            floors.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu))
-            if work:
-                worked.append(roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu,
-                                              work=True))
-        finally:
-            if claimed is not None:
-                claimed.release()       # for the launch to claim
+        floor, *with_work = placed_floors(rt_priority, (False, True) if work else (False,))
+        floors.append(floor)
+        worked += with_work
         stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
     return stats, floors, worked
+
+
+def placed_floors(rt_priority: int = 0, works=(False,)) -> list[dict]:
+    """A ``roundtrip_floor`` for each of ``works`` (with the loop's work or not), its two
+    processes on the CPU a lockstep launch would take now, claimed while they run and
+    released for the launch to claim."""
+    from biped_bringup.tools.system import pin_loop
+    cpu, claimed = pin_loop("auto", lockstep=True)
+    try:
+        return [roundtrip_floor(rt_priority=rt_priority, loop_cpu=cpu, work=w) for w in works]
+    finally:
+        if claimed is not None:
+            claimed.release()
 
 
 def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dict:
@@ -201,18 +207,12 @@ def polling_round() -> dict:
     plant and on MuJoCo's contact, each launched with the option): the floor, the tick, their
     ratio, the node's plant step and the real-time factors (``_polling`` keys); where the
     request is refused here (it needs root), why (``ros_polling_refused``) and no figures."""
-    from biped_bringup.tools.system import pin_loop
     from biped_core.processes import LatencyRequest
     request = LatencyRequest(0)
     try:
         if request.refused:
             return {"ros_polling_refused": request.refused}
-        cpu, claimed = pin_loop("auto", lockstep=True)
-        try:
-            floor = roundtrip_floor(loop_cpu=cpu)
-        finally:
-            if claimed is not None:
-                claimed.release()
+        floor, = placed_floors()
     finally:
         request.release()
     st = launch_stats(demo_scenario(), "--cpu-latency", "0")
