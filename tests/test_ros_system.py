@@ -423,6 +423,29 @@ def test_the_bench_sets_the_tick_against_the_floor_with_work():
     assert got["ros_work_floor_steps"] == {"impacts": 17, "falls": 1}
 
 
+def test_the_bench_measures_each_round_without_the_recorder_too(monkeypatch):
+    """``rounds(unrecorded=True)``: each round's recorded launch is followed by the same
+    launch with --no-record (and only then); ``unrecorded_share`` sets each against its
+    round's floor and the recorded tick."""
+    from biped_bringup.tools import ros_bench
+    launches = []
+
+    def launch(_scenario, *extra):
+        launches.append(extra)
+        return {"ros_tick_us": 300.0 if "--no-record" in extra else 360.0}
+    monkeypatch.setattr(ros_bench, "launch_stats", launch)
+    monkeypatch.setattr(ros_bench, "placed_floors", lambda _prio, works: [{"us": 150.0}])
+    stats, floors, worked, bare = ros_bench.rounds(2, unrecorded=True)
+    assert launches == [("--rt-priority", "0"), ("--rt-priority", "0", "--no-record")] * 2
+    assert worked == [] and len(stats) == len(bare) == 2
+    got = ros_bench.unrecorded_share(stats, floors, bare)
+    assert got == {"ros_tick_us_unrecorded_runs": [300.0, 300.0],
+                   "ros_tick_over_floor_unrecorded_runs": [2.0, 2.0],
+                   "ros_recorder_tick_us_runs": [60.0, 60.0]}
+    launches.clear()
+    assert ros_bench.rounds(1)[3] == [] and launches == [("--rt-priority", "0")]
+
+
 @pytest.mark.wall_clock         # alone: real-time nodes would take the CPU of other tests' runs
 def test_rt_priority_runs_the_loops_nodes_real_time_where_permitted(tmp_path):
     """With --rt-priority the simulator runs under SCHED_FIFO at that priority where a

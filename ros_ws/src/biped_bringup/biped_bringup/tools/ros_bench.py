@@ -75,20 +75,25 @@ def launch_stats(scenario: Path, *extra: str) -> dict:
         return stats
 
 
-def rounds(runs: int, rt_priority: int = 0,
-           work: bool = False) -> tuple[list[dict], list[dict], list[dict]]:
+def rounds(runs: int, rt_priority: int = 0, work: bool = False,
+           unrecorded: bool = False) -> tuple[list[dict], list[dict], list[dict], list[dict]]:
     """``runs`` launches of the demo scenario (under SCHED_FIFO at ``rt_priority``, 0:
     normal scheduling), each after a floor measured the same way (its two processes placed
-    as the launcher places the simulator and the controller) and, with ``work``, the floor
-    with the loop's work: their statistics, the floors and the floors with work
-    (``roundtrip_floor``; an empty list without ``work``)."""
-    stats, floors, worked = [], [], []
+    as the launcher places the simulator and the controller), with ``work`` after the floor
+    with the loop's work, and with ``unrecorded`` followed by the same launch without the
+    recorder (``--no-record``): their statistics, the floors, the floors with work
+    (``roundtrip_floor``) and the unrecorded launches' statistics (empty lists where not
+    asked for)."""
+    stats, floors, worked, bare = [], [], [], []
     for _ in range(runs):
         floor, *with_work = placed_floors(rt_priority, (False, True) if work else (False,))
         floors.append(floor)
         worked += with_work
         stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
-    return stats, floors, worked
+        if unrecorded:
+            bare.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority),
+                                     "--no-record"))
+    return stats, floors, worked, bare
 
 
 def placed_floors(rt_priority: int = 0, works=(False,)) -> list[dict]:
@@ -122,6 +127,19 @@ def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dic
                                      for k in ("impacts", "falls")}}
 
 
+def unrecorded_share(stats: list[dict], floors: list[dict], bare: list[dict]) -> dict:
+    """The tick of the same demo without the recorder (``--no-record``, launched right after
+    each round's recorded one) and its ratio to that round's floor, and what the recorder
+    adds to the tick (the recorded tick less the unrecorded, per round): a second reader of
+    both 1 kHz topics, and a process that writes and compresses them on the machine's two
+    CPUs."""
+    return {"ros_tick_us_unrecorded_runs": [b["ros_tick_us"] for b in bare],
+            "ros_tick_over_floor_unrecorded_runs": [b["ros_tick_us"] / f["us"]
+                                                    for b, f in zip(bare, floors)],
+            "ros_recorder_tick_us_runs": [st["ros_tick_us"] - b["ros_tick_us"]
+                                          for st, b in zip(stats, bare)]}
+
+
 def compute_bound(stats: dict, floor: dict) -> float:
     """A run's floor with the loop's computation added (the simulator's conversion and
     plant step, the controller's conversion and control law: their medians), over the
@@ -138,12 +156,13 @@ def ros_bench(runs: int = 3) -> dict:
     machine is shared), the tick's split, and the tick over a floor measured just before
     each run (the floor itself moves by up to 2x within minutes here); the same under
     SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); at
-    normal scheduling, also the floor with the loop's work (``work_floor``); one run of the
+    normal scheduling, also the floor with the loop's work (``work_floor``) and the demo
+    without the recorder (``unrecorded_share``); one run of the
     demo on MuJoCo's contact engine, one free-running (its deadline misses), and a round
     with the idle CPUs polling (``polling_round``)."""
     from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
-    stats, floors, worked = rounds(runs, work=True)
-    rt_stats, rt_floors, _ = rounds(runs, RT_PRIORITY)
+    stats, floors, worked, bare = rounds(runs, work=True, unrecorded=True)
+    rt_stats, rt_floors, _, _ = rounds(runs, RT_PRIORITY)
     unpinned = roundtrip_floor()
     mj = launch_stats(demo_scenario(), "--engine", "mujoco")
     free = launch_stats(demo_scenario(), "--free-running")
@@ -172,6 +191,7 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_tick_over_floor_compute_bound_runs": [compute_bound(st, f)
                                                        for st, f in zip(stats, floors)],
             **work_floor(stats, floors, worked),
+            **unrecorded_share(stats, floors, bare),
             "ros_tick_round_trip_us": median("tick_round_trip_us_median"),
             "ros_tick_sim_work_us": median("tick_work_us_median"),
             "ros_tick_split_us": {p: median(f"tick_{p}_us_median") for p in PARTS},
