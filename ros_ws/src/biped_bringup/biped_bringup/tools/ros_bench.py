@@ -157,9 +157,9 @@ def ros_bench(runs: int = 3) -> dict:
     each run (the floor itself moves by up to 2x within minutes here); the same under
     SCHED_FIFO (``--rt-priority``, ``_realtime`` keys, its floor scheduled alike); at
     normal scheduling, also the floor with the loop's work (``work_floor``) and the demo
-    without the recorder (``unrecorded_share``); one run of the
-    demo on MuJoCo's contact engine, one free-running (its deadline misses), and a round
-    with the idle CPUs polling (``polling_round``)."""
+    without the recorder (``unrecorded_share``); one run of the demo on MuJoCo's contact
+    engine, one free-running (its deadline misses), and a round with the idle CPUs polling
+    (``polling_round``)."""
     from biped_bringup.tools.system import LOOP_LAYOUT, RT_PRIORITY
     stats, floors, worked, bare = rounds(runs, work=True, unrecorded=True)
     rt_stats, rt_floors, _, _ = rounds(runs, RT_PRIORITY)
