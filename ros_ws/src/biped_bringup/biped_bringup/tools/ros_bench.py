@@ -85,14 +85,14 @@ def rounds(runs: int, rt_priority: int = 0, work: bool = False,
     (``roundtrip_floor``) and the unrecorded launches' statistics (empty lists where not
     asked for)."""
     stats, floors, worked, bare = [], [], [], []
+    options = ("--rt-priority", str(rt_priority))
     for _ in range(runs):
         floor, *with_work = placed_floors(rt_priority, (False, True) if work else (False,))
         floors.append(floor)
         worked += with_work
-        stats.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority)))
+        stats.append(launch_stats(demo_scenario(), *options))
         if unrecorded:
-            bare.append(launch_stats(demo_scenario(), "--rt-priority", str(rt_priority),
-                                     "--no-record"))
+            bare.append(launch_stats(demo_scenario(), *options, "--no-record"))
     return stats, floors, worked, bare
 
 
@@ -127,6 +127,11 @@ def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dic
                                      for k in ("impacts", "falls")}}
 
 
+def tick_over_floor(stats: list[dict], floors: list[dict]) -> list[float]:
+    """Each run's tick over the floor of its round."""
+    return [st["ros_tick_us"] / f["us"] for st, f in zip(stats, floors)]
+
+
 def unrecorded_share(stats: list[dict], floors: list[dict], bare: list[dict]) -> dict:
     """The tick of the same demo without the recorder (``--no-record``, launched right after
     each round's recorded one) and its ratio to that round's floor, and what the recorder
@@ -134,8 +139,7 @@ def unrecorded_share(stats: list[dict], floors: list[dict], bare: list[dict]) ->
     both 1 kHz topics, and a process that writes and compresses them on the machine's two
     CPUs."""
     return {"ros_tick_us_unrecorded_runs": [b["ros_tick_us"] for b in bare],
-            "ros_tick_over_floor_unrecorded_runs": [b["ros_tick_us"] / f["us"]
-                                                    for b, f in zip(bare, floors)],
+            "ros_tick_over_floor_unrecorded_runs": tick_over_floor(bare, floors),
             "ros_recorder_tick_us_runs": [st["ros_tick_us"] - b["ros_tick_us"]
                                           for st, b in zip(stats, bare)]}
 
@@ -174,20 +178,17 @@ def ros_bench(runs: int = 3) -> dict:
     def controller(key: str) -> float:
         return statistics.median(st["controller"][key] for st in stats)
 
-    def ratios(of: list[dict], under: list[dict]) -> list[float]:
-        return [st["ros_tick_us"] / f["us"] for st, f in zip(of, under)]
-
     def us(of: list[dict]) -> list[float]:
         return [f["us"] for f in of]
     return {"ros_lockstep_rtf": median("real_time_factor"), "ros_tick_us": median("ros_tick_us"),
             "ros_roundtrip_floor_us": statistics.median(us(floors)),
-            "ros_tick_over_floor": statistics.median(ratios(stats, floors)),
+            "ros_tick_over_floor": statistics.median(tick_over_floor(stats, floors)),
             "ros_lockstep_rtf_runs": [st["real_time_factor"] for st in stats],
             "ros_tick_us_runs": [st["ros_tick_us"] for st in stats],
             "ros_roundtrip_floor_us_runs": us(floors),
             "ros_roundtrip_floor_split_us": {p: statistics.median(f[p] for f in floors)
                                              for p in ("wait_take", "publish")},
-            "ros_tick_over_floor_runs": ratios(stats, floors),
+            "ros_tick_over_floor_runs": tick_over_floor(stats, floors),
             "ros_tick_over_floor_compute_bound_runs": [compute_bound(st, f)
                                                        for st, f in zip(stats, floors)],
             **work_floor(stats, floors, worked),
@@ -212,7 +213,7 @@ def ros_bench(runs: int = 3) -> dict:
             "ros_lockstep_rtf_realtime_runs": [st["real_time_factor"] for st in rt_stats],
             "ros_tick_us_realtime_runs": [st["ros_tick_us"] for st in rt_stats],
             "ros_roundtrip_floor_us_realtime_runs": us(rt_floors),
-            "ros_tick_over_floor_realtime_runs": ratios(rt_stats, rt_floors),
+            "ros_tick_over_floor_realtime_runs": tick_over_floor(rt_stats, rt_floors),
             "ros_scheduling_realtime": rt_stats[0]["scheduling"],
             "ros_free_running_miss_fraction": free["deadline_misses"] / free["ticks"],
             "ros_free_running_round_trip_us_p99": free["tick_round_trip_us_p99"],
