@@ -384,14 +384,19 @@ def test_the_floor_with_work_walks_the_plant_under_the_controllers_torques():
     """The floor with the loop's work (``ros_work_floor_us``), in a short run: its ping steps
     the simulator's plant under the torques its echo computes with the controller's law,
     and the plant walks (its steps end in impacts, none in a fall). Its period holds the
-    ping's tick as well as the round trip; a bare floor walks nothing."""
+    ping's tick as well as the round trip, and so its plant's step, timed in the loop and
+    in a loop without ROS before it; a bare floor walks nothing and times no step."""
     from biped_bringup.tools.ros_bench import roundtrip_floor
     cpu = max(os.sched_getaffinity(0))
     worked = roundtrip_floor(exchanges=800, runs=1, loop_cpu=cpu, work=True)
     assert worked["falls"] == 0 and worked["impacts"] >= 2     # 1 s of a ~0.34 s step
     assert 0.0 < worked["us"] < worked["period"] < 50_000.0
+    # the plant's step, in the loop and in a loop of its own, lies within the period
+    assert 0.0 < worked["plant"] < worked["period"]
+    assert 0.0 < worked["offline_plant"] < worked["period"]
     bare = roundtrip_floor(exchanges=200, runs=1, loop_cpu=cpu)
     assert bare["impacts"] is None and bare["falls"] is None and bare["period"] > 0.0
+    assert bare["plant"] is None and bare["offline_plant"] is None
 
 
 def test_the_pings_line_carries_each_value_and_says_which_are_missing():
@@ -399,10 +404,12 @@ def test_the_pings_line_carries_each_value_and_says_which_are_missing():
     order, times in microseconds, -1 for a value not measured; a short line is refused."""
     from biped_bringup.tools.pingpong import FIELDS, line, parse
     result = {"us": 120e-6, "late_fraction": 0.001, "publish": 31e-6, "wait_take": 11e-6,
-              "event_thread_wakeups": None, "period": 121e-6, "impacts": 3, "falls": 0}
+              "event_thread_wakeups": None, "period": 121e-6, "impacts": 3, "falls": 0,
+              "plant": 41e-6, "offline_plant": None}
     assert parse(line(result)) == {"us": 120.0, "late_fraction": 0.001, "publish": 31.0,
                                    "wait_take": 11.0, "event_thread_wakeups": None,
-                                   "period": 121.0, "impacts": 3.0, "falls": 0.0}
+                                   "period": 121.0, "impacts": 3.0, "falls": 0.0,
+                                   "plant": 41.0, "offline_plant": None}
     with pytest.raises(ValueError, match=f"not {len(FIELDS)} values"):
         parse("120.0 0.001")
 
@@ -411,16 +418,22 @@ def test_the_bench_sets_the_tick_against_the_floor_with_work():
     """``work_floor``: per round, the floor with work over that round's floor and the tick
     over the floor with work; the ping's steps summed (a fall shows)."""
     from biped_bringup.tools.ros_bench import work_floor
-    stats = [{"ros_tick_us": 220.0}, {"ros_tick_us": 230.0}]
+    stats = [{"ros_tick_us": 220.0, "tick_plant_us_median": 60.0},
+             {"ros_tick_us": 230.0, "tick_plant_us_median": 66.0}]
     floors = [{"us": 110.0}, {"us": 115.0}]
-    worked = [{"period": 200.0, "publish": 40.0, "wait_take": 16.0, "impacts": 9, "falls": 0},
-              {"period": 230.0, "publish": 42.0, "wait_take": 18.0, "impacts": 8, "falls": 1}]
+    worked = [{"period": 200.0, "publish": 40.0, "wait_take": 16.0, "impacts": 9, "falls": 0,
+               "plant": 52.0, "offline_plant": 48.0},
+              {"period": 230.0, "publish": 42.0, "wait_take": 18.0, "impacts": 8, "falls": 1,
+               "plant": 56.0, "offline_plant": 60.0}]
     got = work_floor(stats, floors, worked)
     assert got["ros_work_floor_us"] == 215.0
     assert got["ros_work_floor_over_floor_runs"] == [200.0 / 110.0, 2.0]
     assert got["ros_tick_over_work_floor_runs"] == [1.1, 1.0]
     assert got["ros_work_floor_split_us"] == {"wait_take": 17.0, "publish": 41.0}
     assert got["ros_work_floor_steps"] == {"impacts": 17, "falls": 1}
+    assert got["ros_work_floor_plant_us_runs"] == [52.0, 56.0]
+    assert got["ros_offline_plant_us_runs"] == [48.0, 60.0]
+    assert got["ros_tick_plant_over_offline_runs"] == [1.25, 1.1]
 
 
 def test_the_bench_measures_each_round_without_the_recorder_too(monkeypatch):

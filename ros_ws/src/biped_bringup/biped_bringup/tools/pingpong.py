@@ -19,7 +19,9 @@ per tick on this machine; a lockstep tick cannot be cheaper.
                                                        # also prints its median period
                                                        # (publish to publish) [us] and the
                                                        # steps its plant ended by an impact
-                                                       # and otherwise (a fall, a stall)
+                                                       # and otherwise (a fall, a stall), and
+                                                       # its plant's median step in the loop
+                                                       # and in a loop without ROS [us]
 
 With ``work`` each side computes what its node computes at a tick, with none of the
 nodes' other code: the ping steps the simulator's plant under the torque it receives,
@@ -127,6 +129,29 @@ class Answerer:
         return u if T.finite(u) else None
 
 
+def offline_plant(ticks: int = 2000) -> float:
+    """The plant's step (``Walker.tick``) in a closed loop with no middleware between its
+    ticks: the ``Walker`` under the ``Answerer``'s torque, the two in this process, the
+    state filled and the tick settled around each step as over ROS. The median [s] of
+    ``ticks`` steps after a warm-up: what the simulator's plant part costs offline, on this
+    process's CPU and at this moment (the bench sets the node's plant part against it)."""
+    from biped_core.model import NU
+    walker, answerer = Walker(), Answerer()
+    msg = T.STATE.msg_class()
+    u = np.zeros(NU)
+    times: list[float] = []
+    for k in range(WARMUP + ticks):
+        walker.fill(msg)
+        new = answerer.torque(msg)
+        u = u if new is None else new
+        start = time.perf_counter()
+        walker.tick(u)
+        if k >= WARMUP:
+            times.append(time.perf_counter() - start)
+        walker.settle()
+    return statistics.median(times)
+
+
 def _topic(base: T.Topic, name: str) -> T.Topic:
     return T.Topic(name, base.type_name, base.qos)
 
@@ -166,13 +191,17 @@ def ping(n: int, work: bool = False, timeout: float = 30.0) -> dict:
     exchange (``event_thread_wakeups``: ``timing.thread_wakeups``; None if not counted), as
     the nodes count theirs per tick; the median period from one publication to the next
     [s] (``period``: what the simulator's tick measures); with ``work``, the ``Walker``'s
-    ``impacts`` and ``falls`` (else None)."""
+    ``impacts`` and ``falls``, the median of its plant's step in this loop (``plant`` [s],
+    timed as the simulator's plant part) and in a loop of its own just before
+    (``offline_plant``: ``offline_plant``) (else None)."""
     from biped_core.params import load_params
     period = 1.0 / load_params().control.control_rate
+    offline = offline_plant() if work else None
     hot, cold = _nodes("biped_pingpong_ping")
     pub = T.publisher(hot, _topic(T.STATE, PING), lean=True)
     msg = T.STATE.msg_class()
     walker = Walker() if work else None
+    plant: list[float] = []
     times: list[float] = []
     publish: list[float] = []
     take: list[float] = []
@@ -185,7 +214,10 @@ def ping(n: int, work: bool = False, timeout: float = 30.0) -> dict:
             wakeups[0] = thread_wakeups()
         if walker is not None:
             if effort is not None:
+                start = time.perf_counter()
                 walker.tick(effort)
+                if k > WARMUP:
+                    plant.append(time.perf_counter() - start)
             walker.fill(msg)
         msg.step_index = k
         now = time.perf_counter()
@@ -226,13 +258,15 @@ def ping(n: int, work: bool = False, timeout: float = 30.0) -> dict:
             "event_thread_wakeups": wakeups_per_tick(wakeups[0], len(times)),
             "period": statistics.median(periods),
             "impacts": walker.impacts if walker else None,
-            "falls": walker.falls if walker else None}
+            "falls": walker.falls if walker else None,
+            "plant": statistics.median(plant) if walker else None,
+            "offline_plant": offline}
 
 
 # The ping's line: these values in this order, times in us, -1 for None.
 FIELDS = ("us", "late_fraction", "publish", "wait_take", "event_thread_wakeups", "period",
-          "impacts", "falls")
-MICROSECONDS = {"us", "publish", "wait_take", "period"}
+          "impacts", "falls", "plant", "offline_plant")
+MICROSECONDS = {"us", "publish", "wait_take", "period", "plant", "offline_plant"}
 
 
 def line(result: dict) -> str:

@@ -114,7 +114,9 @@ def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dic
     beside the bare floor): its period, its ratio to that round's floor (the least tick
     over floor this computation reaches over this middleware here), the tick over it (what
     the nodes add to that computation), the ping's publish and take, and the steps its
-    plant walked (a fall: the work was not a walk's)."""
+    plant walked (a fall: the work was not a walk's); the plant's step: in that ping's loop
+    and in a loop without ROS just before it, on the simulator's CPU (``offline_plant``),
+    and the node's plant part over the latter, per round."""
     return {"ros_work_floor_us": statistics.median(w["period"] for w in worked),
             "ros_work_floor_us_runs": [w["period"] for w in worked],
             "ros_work_floor_over_floor_runs": [w["period"] / f["us"]
@@ -124,7 +126,11 @@ def work_floor(stats: list[dict], floors: list[dict], worked: list[dict]) -> dic
             "ros_work_floor_split_us": {p: statistics.median(w[p] for w in worked)
                                         for p in ("wait_take", "publish")},
             "ros_work_floor_steps": {k: sum(w[k] for w in worked)
-                                     for k in ("impacts", "falls")}}
+                                     for k in ("impacts", "falls")},
+            "ros_work_floor_plant_us_runs": [w["plant"] for w in worked],
+            "ros_offline_plant_us_runs": [w["offline_plant"] for w in worked],
+            "ros_tick_plant_over_offline_runs": [st["tick_plant_us_median"] / w["offline_plant"]
+                                                 for st, w in zip(stats, worked)]}
 
 
 def tick_over_floor(stats: list[dict], floors: list[dict]) -> list[float]:
