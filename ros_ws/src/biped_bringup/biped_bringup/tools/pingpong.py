@@ -191,9 +191,9 @@ def ping(n: int, work: bool = False, timeout: float = 30.0) -> dict:
     exchange (``event_thread_wakeups``: ``timing.thread_wakeups``; None if not counted), as
     the nodes count theirs per tick; the median period from one publication to the next
     [s] (``period``: what the simulator's tick measures); with ``work``, the ``Walker``'s
-    ``impacts`` and ``falls``, the median of its plant's step in this loop (``plant`` [s],
-    timed as the simulator's plant part) and in a loop of its own just before
-    (``offline_plant``: ``offline_plant``) (else None)."""
+    ``impacts`` and ``falls``, and the median of its plant's step [s] in this loop
+    (``plant``, timed as the simulator's plant part) and, just before it, in a loop without
+    ROS (``offline_plant``, by the function of that name); else None for these."""
     from biped_core.params import load_params
     period = 1.0 / load_params().control.control_rate
     offline = offline_plant() if work else None
