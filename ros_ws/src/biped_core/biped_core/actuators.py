@@ -22,7 +22,10 @@ class Actuators:
     waited for it), and from then on each tick's torque is the previous tick's command (the
     answer to the state published one tick before: a computation delay of one tick), or,
     with probability p (a deadline miss, seeded by ``seed``, counted), the command before
-    that one."""
+    that one. ``forced_misses`` holds (step, tick of the step) pairs at which the
+    free-running drives miss whatever the draw (a study's single misses, ``miss_study``):
+    steps count from 1 at the run's start, ticks from 0 at the step's start, and from tick
+    2 on there is an older command to hold."""
 
     def __init__(self, delay_ticks: int = 0, saturate: bool = False, limit: float = np.inf,
                  free_running: float | None = None, seed: int = 0):
@@ -33,6 +36,8 @@ class Actuators:
         self.delay_ticks = int(delay_ticks)
         self.free_running, self.seed = free_running, int(seed)
         self.missed = 0                         # deadline misses since the run began
+        self.forced_misses: frozenset = frozenset()
+        self._step, self._step_tick = 1, 0      # where the free-running drives are
         self._rng = np.random.default_rng(self.seed)
         self.saturate = bool(saturate)
         self.limit = float(limit)
@@ -48,6 +53,7 @@ class Actuators:
         self._line.clear()
         self.saturated = 0
         self.missed = 0
+        self._step, self._step_tick = 1, 0
         self._rng = np.random.default_rng(self.seed)
 
     def apply(self, u: np.ndarray) -> np.ndarray:
@@ -68,9 +74,12 @@ class Actuators:
 
     def _free_running(self, u: np.ndarray) -> np.ndarray:
         line = self._line                       # the step's last two commands
+        tick = (self._step, self._step_tick)
+        self._step_tick += 1
         if not line:
             out = u                             # the step's first command, at once
-        elif len(line) == 1 or self._rng.random() >= self.free_running:
+        elif len(line) == 1 or (self._rng.random() >= self.free_running
+                                and tick not in self.forced_misses):
             out = line[-1]                      # the answer to the previous tick's state
         else:
             out = line[-2]                      # it came late: the drives hold the older one
@@ -86,6 +95,7 @@ class Actuators:
         from .model import relabel_torque
         if self.free_running is not None:       # the clock waits for the step's first command
             self._line.clear()
+            self._step, self._step_tick = self._step + 1, 0
             return
         self._line = deque(relabel_torque(u, old, new) for u in self._line)
 

@@ -215,6 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="folder for model-error.md, .json and .png")
     p.add_argument("--readme", help="also write the table into this README's model-error "
                                     "block")
+    p = _sub(st, "misses", S.study, "one deadline miss of the free-running loop at each tick "
+             "of a step of gait 1: how far it moves the walk")
+    p.add_argument("--out", required=True, help="folder for misses.md, .json and .png")
+    p.add_argument("--readme", help="also write the table into this README's misses block")
 
     p = _sub(sub, "report", S.report, "a run's report from its MCAP log alone", library=False)
     p.add_argument("log", help="the run's run.mcap")

@@ -31,9 +31,9 @@ def reproduce(args) -> None:
 
 
 def study(args) -> None:
-    """``biped study engines|model-error``: a study's tables (Markdown and JSON), its figure,
-    and with ``--readme`` its block of the README."""
-    from . import engine_study, model_error_study
+    """``biped study engines|model-error|misses``: a study's tables (Markdown and JSON), its
+    figure, and with ``--readme`` its block of the README."""
+    from . import engine_study, miss_study, model_error_study
     from .reproduce import find_block, replace_block
     name = args.study
     params, lib = load(args)
@@ -43,6 +43,10 @@ def study(args) -> None:
     if name == "engines":
         data = engine_study.run(params, lib, progress=None if args.quiet else say)
         table = engine_study.markdown(data)
+    elif name == "misses":
+        data = miss_study.run(params, lib)
+        table = miss_study.markdown(data)
+        miss_study.plot(data, out / f"{name}.png")
     else:
         data = model_error_study.run(params, lib)
         table = model_error_study.markdown(data)
