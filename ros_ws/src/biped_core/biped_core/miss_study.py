@@ -59,18 +59,18 @@ def run(params: Params, lib: GaitLibrary, ticks: list[int] | None = None) -> dic
     nominal = miss_walk((params, lib, None))
     if nominal["duration"] is None or not nominal["valid"]:
         raise BipedError(f"{GAIT} did not walk {MISS_STEP + AFTER} valid steps on the "
-                           f"free-running drives")
+                         f"free-running drives")
     duration = nominal["duration"]
     n_ticks = int(np.floor(duration / dt)) + 1      # the last one holds the impact
     ticks = list(range(FIRST_TICK, n_ticks)) if ticks is None else list(ticks)
     walks = pmap(miss_walk, [(params, lib, j) for j in ticks], desc="one miss per tick")
     rows = []
     for j, w in zip(ticks, walks):
-        settled = w["duration"] is not None
+        reached = w["duration"] is not None          # the walk reached the missed step's end
         dev = float(np.linalg.norm(w["x_minus"][MISS_STEP - 1] -
-                                   nominal["x_minus"][MISS_STEP - 1])) if settled else None
+                                   nominal["x_minus"][MISS_STEP - 1])) if reached else None
         rows.append({"tick": j, "ms_before_impact": 1e3 * (duration - j * dt),
-                     "change": float(w["changes"][MISS_STEP - 2:].max()) if settled else None,
+                     "change": float(w["changes"][MISS_STEP - 2:].max()) if reached else None,
                      "moved_x_minus": dev, "valid": w["valid"], "fell": w["fell"]})
     return {"gait": GAIT, "policy": POLICY, "miss_step": MISS_STEP, "after": AFTER,
             "step_ticks": n_ticks, "step_duration": duration,
