@@ -7,9 +7,11 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import pytest
 
 from biped_core import miss_study as S
 from biped_core.actuators import Actuators
+from biped_core.errors import BipedError, InputError
 from biped_core.reproduce import find_block
 
 from conftest import ROOT
@@ -66,3 +68,15 @@ def test_the_readme_block_tabulates_every_tick_of_the_step():
     assert sum(int(n) for _, n in rows) == total
     steps = int(re.search(r"\((\d+) ticks, ", text).group(1))
     assert total == steps - S.FIRST_TICK
+
+
+def test_the_study_refuses_what_it_cannot_map_before_its_sweep(params, library):
+    with pytest.raises(InputError, match="--step"):
+        S.run(params, library, step=1)
+    with pytest.raises(BipedError, match="unknown gain policy"):
+        S.run(params, library, policy="K9")
+    with pytest.raises(BipedError):
+        S.run(params, library, gait="no_such_gait")
+    # step 3: the walk from gait 1's reference has not settled on the one-tick orbit yet
+    with pytest.raises(BipedError, match="has not settled by step 3.*later --step"):
+        S.run(params, library, step=3, ticks=[100])

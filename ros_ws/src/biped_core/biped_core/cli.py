@@ -216,7 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--readme", help="also write the table into this README's model-error "
                                     "block")
     p = _sub(st, "misses", S.study, "one deadline miss of the free-running loop at each tick "
-             "of a step of gait 1: how far it moves the walk")
+             "of a step of a settled walk (gait 1's by default): how far it moves the walk")
+    p.add_argument("--gait", help="the gait walked (default: gait 1, the demo's destination)")
+    p.add_argument("--policy", help="its gain policy (default: adaptive, the demo's)")
+    p.add_argument("--step", type=int, help="the step whose ticks miss in turn, once the walk "
+                                            "has settled (default: the README's, 12)")
     p.add_argument("--out", required=True, help="folder for misses.md, .json and .png")
     p.add_argument("--readme", help="also write the table into this README's misses block")
 

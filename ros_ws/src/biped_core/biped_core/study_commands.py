@@ -44,7 +44,8 @@ def study(args) -> None:
         data = engine_study.run(params, lib, progress=None if args.quiet else say)
         table = engine_study.markdown(data)
     elif name == "misses":
-        data = miss_study.run(params, lib)
+        chosen = {"gait": args.gait, "policy": args.policy, "step": args.step}
+        data = miss_study.run(params, lib, **{k: v for k, v in chosen.items() if v is not None})
         table = miss_study.markdown(data)
         miss_study.plot(data, out / f"{name}.png")
     else:
