@@ -80,3 +80,34 @@ def test_the_study_refuses_what_it_cannot_map_before_its_sweep(params, library):
     # step 3: the walk from gait 1's reference has not settled on the one-tick orbit yet
     with pytest.raises(BipedError, match="has not settled by step 3.*later --step"):
         S.run(params, library, step=3, ticks=[100])
+
+
+def test_the_command_writes_its_table_figure_and_readme_block(params, library, monkeypatch,
+                                                               tmp_path, capsys):
+    """``biped study misses --gait gait1 --step 12 --out DIR --readme FILE``, in process, on
+    two ticks of the step (the full study takes about a minute)."""
+    import argparse
+    import json
+
+    from biped_core.study_commands import study
+    full = S.run
+    seen = {}
+
+    def two_ticks(*args, **kwargs):
+        seen.update(kwargs)
+        return full(*args, ticks=[47, 342], **kwargs)
+    monkeypatch.setattr(S, "run", two_ticks)
+    readme = tmp_path / "README.md"
+    readme.write_text("before\n<!-- misses:begin -->\nold\n<!-- misses:end -->\nafter\n")
+    out = tmp_path / "out"
+    study(argparse.Namespace(study="misses", params=None, library=None, out=str(out),
+                             readme=str(readme), json=False, quiet=True, gait="gait1",
+                             policy=None, step=12))
+    assert seen == {"gait": "gait1", "step": 12}      # the unset policy: the study's own
+    data = json.loads((out / "misses.json").read_text())
+    assert [r["tick"] for r in data["rows"]] == [47, 342]
+    assert (out / "misses.png").stat().st_size > 0
+    table = (out / "misses.md").read_text()
+    doc = readme.read_text()
+    assert doc.startswith("before\n") and doc.endswith("after\n") and "old" not in doc
+    assert table.strip() in doc and "1 of the 2 ticks missed alone" in capsys.readouterr().out
