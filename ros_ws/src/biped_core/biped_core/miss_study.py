@@ -41,8 +41,8 @@ BINS_MS = (1.0, 2.0, 9.0, 20.0, 50.0, 70.0, 100.0)   # edges [ms before the impa
 
 def miss_walk(task) -> dict:
     """``gait`` under ``policy`` on the free-running drives, the tick ``tick`` of step
-    ``step`` missed (None: none): each step's x^-, its change from step to step, its
-    validity."""
+    ``step`` missed (None: none): each step's x^-, its change from step to step (step k's
+    at k - 1, ``WalkResult.changes``), its validity."""
     params, lib, gait, policy, step, tick = task
     cond = conditions(params, free_running=0.0)
     sim, settings, sup = walk_setup(params, lib, gait, policy, SimMode.SAMPLED, 1e-9, None,
@@ -51,11 +51,10 @@ def miss_walk(task) -> dict:
         sim.plant(settings).actuators.forced_misses = frozenset({(step, tick)})
     res = walk(sim, sup, sup.reference(gait), step + AFTER, settings,
                carry=orbit_carry(lib, cond, gait, settings))
-    limits = sim.spec.limits(params)
     xs = np.array([s.x_minus for s in res.steps])
-    return {"x_minus": xs, "changes": np.linalg.norm(np.diff(xs, axis=0), axis=1),
+    return {"x_minus": xs, "changes": np.asarray(res.changes()),
             "duration": res.steps[step - 1].duration if len(xs) >= step else None,
-            "valid": res.fell is None and not any(s.violations(limits) for s in res.steps),
+            "valid": res.fell is None and res.verdict(sim.spec.limits(params)).valid,
             "fell": res.fell}
 
 
@@ -73,7 +72,7 @@ def run(params: Params, lib: GaitLibrary, ticks: list[int] | None = None, gait: 
     if nominal["duration"] is None or not nominal["valid"]:
         raise BipedError(f"{gait} did not walk {step + AFTER} valid steps on the "
                          f"free-running drives")
-    settled = float(nominal["changes"][step - 2:].max())
+    settled = float(nominal["changes"][step - 1:].max())
     if settled >= NOMINAL_TOL:
         raise BipedError(f"{gait} has not settled by step {step} on the free-running drives "
                          f"(its change of x^- is {settled:.1e} there, not below "
@@ -89,7 +88,7 @@ def run(params: Params, lib: GaitLibrary, ticks: list[int] | None = None, gait: 
         dev = float(np.linalg.norm(w["x_minus"][step - 1] -
                                    nominal["x_minus"][step - 1])) if reached else None
         rows.append({"tick": j, "ms_before_impact": 1e3 * (duration - j * dt),
-                     "change": float(w["changes"][step - 2:].max()) if reached else None,
+                     "change": float(w["changes"][step - 1:].max()) if reached else None,
                      "moved_x_minus": dev, "valid": w["valid"], "fell": w["fell"]})
     return {"gait": gait, "policy": policy, "miss_step": step, "after": AFTER,
             "step_ticks": n_ticks, "step_duration": duration,
